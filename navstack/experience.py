@@ -1,0 +1,89 @@
+"""The experience store: every bump the robot felt, kept on disk as it happens.
+
+Append-only JSON lines, flushed and fsynced on every write, so a crash loses at most the
+example being written; a torn last line is skipped on reading, never fatal. The learning side
+reads it to retrain or fine-tune the learned-collision model.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from navstack.errors import NavstackError
+
+
+@dataclass(frozen=True)
+class CollisionExample:
+    """One bump: robot pose, impact point on the shell, direction into the obstacle, time."""
+
+    time: float
+    pose: tuple[float, float, float]
+    point: tuple[float, float]
+    direction: tuple[float, float]
+    label: int = 1
+    world: str = ""
+
+    @property
+    def theta(self) -> float:
+        """Orientation of the example: the direction into the obstacle (DESIGN.md 6)."""
+        import math
+
+        return math.atan2(self.direction[1], self.direction[0])
+
+
+class ExperienceStore:
+    """Collision examples in memory and, when given a path, appended to a JSON-lines file."""
+
+    def __init__(self, path: str | Path | None = None) -> None:
+        self.path = Path(path) if path is not None else None
+        self.examples: list[CollisionExample] = []
+        if self.path is not None and self.path.exists():
+            self.examples = read_examples(self.path)
+
+    def add(self, example: CollisionExample) -> None:
+        """Keep ``example``; with a file, it is on disk before this returns."""
+        self.examples.append(example)
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        line = json.dumps(asdict(example), sort_keys=True) + "\n"
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(line)
+            f.flush()
+            os.fsync(f.fileno())
+
+    def __len__(self) -> int:
+        return len(self.examples)
+
+
+def read_examples(path: str | Path) -> list[CollisionExample]:
+    """All complete examples in an experience file; a torn final line is ignored."""
+    path = Path(path)
+    out: list[CollisionExample] = []
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise NavstackError(f"{path}: experience file not found") from None
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            d = json.loads(line)
+            out.append(
+                CollisionExample(
+                    time=float(d["time"]),
+                    pose=tuple(float(v) for v in d["pose"]),
+                    point=tuple(float(v) for v in d["point"]),
+                    direction=tuple(float(v) for v in d["direction"]),
+                    label=int(d.get("label", 1)),
+                    world=str(d.get("world", "")),
+                )
+            )
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            if i == len(lines) - 1:
+                break  # torn write at a crash: everything before it is intact
+            raise NavstackError(f"{path}: line {i + 1} is not a collision example") from None
+    return out

@@ -1,0 +1,1 @@
+"""The world side of navstack: furnished rooms, physics, laser, mapping and scenarios."""
