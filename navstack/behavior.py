@@ -33,6 +33,10 @@ class BehaviorParams:
     wait_duration: float = 1.0
     max_recoveries: int = 6
     max_collisions: int = 8
+    #: Progress checker (Nav2 SimpleProgressChecker): the controller has failed when the robot
+    #: has not moved ``progress_radius`` metres within ``progress_timeout`` seconds.
+    progress_radius: float = 0.5
+    progress_timeout: float = 10.0
 
 
 class NavContext(Protocol):

@@ -57,15 +57,16 @@ class GridInfo:
         mx = (rc[..., 1] + 0.5) * self.resolution
         my = (rc[..., 0] + 0.5) * self.resolution
         c, s = np.cos(self.origin_yaw), np.sin(self.origin_yaw)
-        return np.stack(
-            [self.origin_x + c * mx - s * my, self.origin_y + s * mx + c * my], axis=-1
-        )
+        return np.stack([self.origin_x + c * mx - s * my, self.origin_y + s * mx + c * my], axis=-1)
 
     def in_bounds(self, rc: np.ndarray) -> np.ndarray:
         """(N, 2) [row, col] -> (N,) bool, True where the cell lies on the grid."""
         rc = np.asarray(rc)
-        return (rc[..., 0] >= 0) & (rc[..., 0] < self.height) & (rc[..., 1] >= 0) & (
-            rc[..., 1] < self.width
+        return (
+            (rc[..., 0] >= 0)
+            & (rc[..., 0] < self.height)
+            & (rc[..., 1] >= 0)
+            & (rc[..., 1] < self.width)
         )
 
     def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
@@ -113,6 +114,14 @@ class OccupancyGrid:
         out[self.free] = FREE
         out[self.occupied] = OCCUPIED
         return out
+
+    def classified(self) -> OccupancyGrid:
+        """A copy holding only 1 (occupied), 0 (free) and NaN (unknown), with map_server's
+        default thresholds: how a map is saved once its own thresholds have been applied."""
+        data = np.full(self.info.shape, np.nan, dtype=np.float32)
+        data[self.free] = 0.0
+        data[self.occupied] = 1.0
+        return OccupancyGrid(info=self.info, data=data, meta=dict(self.meta))
 
     def copy(self) -> OccupancyGrid:
         return OccupancyGrid(

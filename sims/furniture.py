@@ -114,7 +114,9 @@ def office_chair(rng: np.random.Generator) -> Built:
     parts.append(cylinder("column", 0, 0, 0.03, 0.09, hs - 0.06))
     parts.append(cylinder("seat", 0, 0, _u(rng, 0.24, 0.27), hs - 0.06, hs))
     parts.append(box("back", 0, -0.22, 0.44, 0.05, hs + 0.05, hs + 0.55))
-    return Built(parts, 2 * reach, 2 * reach, {"base_reach": reach, "seat_height": hs})
+    # The footprint bounds the casters too (they stand 2.5 cm beyond the arms' reach).
+    size = 2 * (reach + 0.025)
+    return Built(parts, size, size, {"base_reach": reach, "seat_height": hs})
 
 
 def desk(rng: np.random.Generator) -> Built:
@@ -251,7 +253,7 @@ def toilet(rng: np.random.Generator) -> Built:
             box("bowl", 0, 0.02, w, d - 0.04, 0.36, 0.42),
             box("cistern", 0, -d / 2 + 0.09, w * 1.05, 0.18, 0.42, 0.85),
         ],
-        w,
+        w * 1.05,  # the footprint bounds the cistern, 5 % wider than the bowl
         d,
         {"width": w, "depth": d},
     )
@@ -291,39 +293,80 @@ def fridge(rng: np.random.Generator) -> Built:
 CATALOGUE: dict[str, FurnitureType] = {
     t.name: t
     for t in (
-        FurnitureType("table", ("office", "living_room", "kitchen"), "free", table,
-                      "four-legged table, top invisible"),
-        FurnitureType("dining_table", ("kitchen", "living_room"), "free", dining_table,
-                      "square four-legged table"),
-        FurnitureType("pedestal_table", ("office", "kitchen", "living_room"), "free",
-                      pedestal_table, "round top on one column"),
-        FurnitureType("chair", ("office", "kitchen", "living_room", "bedroom"), "free", chair,
-                      "four legs, seat and back invisible"),
-        FurnitureType("office_chair", ("office", "bedroom"), "free", office_chair,
-                      "five-star base below, seat above the laser"),
-        FurnitureType("desk", ("office", "bedroom"), "wall", desk,
-                      "side panels to the floor"),
-        FurnitureType("coffee_table", ("living_room",), "free", coffee_table,
-                      "top just above the laser"),
+        FurnitureType(
+            "table",
+            ("office", "living_room", "kitchen"),
+            "free",
+            table,
+            "four-legged table, top invisible",
+        ),
+        FurnitureType(
+            "dining_table",
+            ("kitchen", "living_room"),
+            "free",
+            dining_table,
+            "square four-legged table",
+        ),
+        FurnitureType(
+            "pedestal_table",
+            ("office", "kitchen", "living_room"),
+            "free",
+            pedestal_table,
+            "round top on one column",
+        ),
+        FurnitureType(
+            "chair",
+            ("office", "kitchen", "living_room", "bedroom"),
+            "free",
+            chair,
+            "four legs, seat and back invisible",
+        ),
+        FurnitureType(
+            "office_chair",
+            ("office", "bedroom"),
+            "free",
+            office_chair,
+            "five-star base below, seat above the laser",
+        ),
+        FurnitureType("desk", ("office", "bedroom"), "wall", desk, "side panels to the floor"),
+        FurnitureType(
+            "coffee_table", ("living_room",), "free", coffee_table, "top just above the laser"
+        ),
         FurnitureType("sofa", ("living_room",), "wall", sofa, "solid, seen whole"),
         FurnitureType("armchair", ("living_room",), "free", armchair, "solid, seen whole"),
         FurnitureType("bed", ("bedroom",), "wall", bed, "solid, seen whole"),
         FurnitureType("nightstand", ("bedroom",), "wall", nightstand, "solid, seen whole"),
         FurnitureType("wardrobe", ("bedroom", "office"), "wall", wardrobe, "solid, tall"),
-        FurnitureType("shelf", ("office", "living_room", "bedroom", "kitchen"), "wall", shelf,
-                      "overhang above a recessed plinth"),
-        FurnitureType("kitchen_counter", ("kitchen",), "wall", kitchen_counter,
-                      "worktop overhangs the cabinets"),
-        FurnitureType("bar_stool", ("kitchen",), "free", bar_stool,
-                      "thin post, base and seat invisible"),
-        FurnitureType("sink", ("bathroom", "kitchen"), "wall", sink,
-                      "wall-hung, never seen"),
+        FurnitureType(
+            "shelf",
+            ("office", "living_room", "bedroom", "kitchen"),
+            "wall",
+            shelf,
+            "overhang above a recessed plinth",
+        ),
+        FurnitureType(
+            "kitchen_counter",
+            ("kitchen",),
+            "wall",
+            kitchen_counter,
+            "worktop overhangs the cabinets",
+        ),
+        FurnitureType(
+            "bar_stool", ("kitchen",), "free", bar_stool, "thin post, base and seat invisible"
+        ),
+        FurnitureType("sink", ("bathroom", "kitchen"), "wall", sink, "wall-hung, never seen"),
         FurnitureType("toilet", ("bathroom",), "wall", toilet, "bowl overhangs pedestal"),
         FurnitureType("bathtub", ("bathroom",), "corner", bathtub, "solid, seen whole"),
-        FurnitureType("glass_partition", ("office", "bathroom"), "free", glass_partition,
-                      "transparent, never seen"),
-        FurnitureType("sideboard", ("living_room", "office"), "wall", sideboard,
-                      "body on short legs"),
+        FurnitureType(
+            "glass_partition",
+            ("office", "bathroom"),
+            "free",
+            glass_partition,
+            "transparent, never seen",
+        ),
+        FurnitureType(
+            "sideboard", ("living_room", "office"), "wall", sideboard, "body on short legs"
+        ),
         FurnitureType("fridge", ("kitchen",), "wall", fridge, "solid, tall"),
     )
 }

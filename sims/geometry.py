@@ -115,9 +115,7 @@ def transform(part: Part, x: float, y: float, theta: float) -> Part:
     """The part moved from its item's local frame to the world pose (x, y, theta)."""
     c, s = math.cos(theta), math.sin(theta)
     pts = tuple((x + c * px - s * py, y + s * px + c * py) for px, py in part.points)
-    return Part(
-        part.name, part.kind, pts, part.z_min, part.z_max, part.radius, part.transparent
-    )
+    return Part(part.name, part.kind, pts, part.z_min, part.z_max, part.radius, part.transparent)
 
 
 def rasterize(parts: list[Part], info, *, margin: float = 0.0) -> np.ndarray:

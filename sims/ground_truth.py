@@ -49,9 +49,7 @@ def reachable_free(
     return labels == labels[r, c]
 
 
-def collision_labels(
-    world: World, info: GridInfo, robot: RobotSpec = RobotSpec()
-) -> np.ndarray:
+def collision_labels(world: World, info: GridInfo, robot: RobotSpec = RobotSpec()) -> np.ndarray:
     """(rows, cols) int8 labels COLLISION 1 / FREE 0 / IGNORE -1 by the wavefront rule."""
     obstacles = obstacle_cells(world, info, robot)
     seeds = reachable_free(world, info, obstacles, robot)

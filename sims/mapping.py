@@ -128,8 +128,12 @@ def exploration_poses(
     params: ExplorationParams = ExplorationParams(),
 ) -> np.ndarray:
     """(P, 3) poses on a jittered lattice over the reachable cells, random headings."""
-    gx = np.arange(info.origin_x + params.spacing / 2, info.origin_x + info.size_m[0], params.spacing)
-    gy = np.arange(info.origin_y + params.spacing / 2, info.origin_y + info.size_m[1], params.spacing)
+    gx = np.arange(
+        info.origin_x + params.spacing / 2, info.origin_x + info.size_m[0], params.spacing
+    )
+    gy = np.arange(
+        info.origin_y + params.spacing / 2, info.origin_y + info.size_m[1], params.spacing
+    )
     xx, yy = np.meshgrid(gx, gy)
     pts = np.stack([xx.ravel(), yy.ravel()], axis=1)
     pts = pts + rng.uniform(-params.jitter, params.jitter, pts.shape)
@@ -140,9 +144,7 @@ def exploration_poses(
     base = rng.uniform(0, 2 * np.pi, len(pts))
     k = np.arange(params.headings)
     heads = base[:, None] + k[None, :] * (2 * np.pi / params.headings)
-    poses = np.concatenate(
-        [np.repeat(pts, params.headings, axis=0), heads.reshape(-1, 1)], axis=1
-    )
+    poses = np.concatenate([np.repeat(pts, params.headings, axis=0), heads.reshape(-1, 1)], axis=1)
     return poses
 
 

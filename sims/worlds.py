@@ -89,7 +89,7 @@ class World:
             )
         except KeyError as e:
             raise ScenarioError(f"{source}: missing key {e.args[0]!r} in world file") from None
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, AttributeError) as e:  # e.g. a list where a dict goes
             raise ScenarioError(f"{source}: malformed world file ({e})") from None
 
     def save(self, path: str | Path) -> None:
@@ -130,9 +130,7 @@ def split_worlds(split: str) -> list[tuple[str, int]]:
     if split not in SPLIT_COUNTS:
         raise ScenarioError(f"unknown split {split!r}; known: {', '.join(SPLIT_COUNTS)}")
     start = SPLIT_SEED_START[split]
-    return [
-        (cat, start + i) for cat in CATEGORIES for i in range(SPLIT_COUNTS[split][cat])
-    ]
+    return [(cat, start + i) for cat in CATEGORIES for i in range(SPLIT_COUNTS[split][cat])]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -158,25 +156,51 @@ _ROOM_SIZE = {  # (outer width range, outer height range) in metres
 # Recipe per category: (type, min count, max count). Tables bring chairs, desks an office chair.
 _RECIPES: dict[str, list[tuple[str, int, int]]] = {
     "office": [
-        ("table", 2, 4), ("desk", 2, 4), ("shelf", 1, 2), ("wardrobe", 0, 1),
-        ("pedestal_table", 0, 2), ("glass_partition", 0, 1), ("sideboard", 0, 1),
-        ("chair", 0, 2), ("office_chair", 0, 1),
+        ("table", 2, 4),
+        ("desk", 2, 4),
+        ("shelf", 1, 2),
+        ("wardrobe", 0, 1),
+        ("pedestal_table", 0, 2),
+        ("glass_partition", 0, 1),
+        ("sideboard", 0, 1),
+        ("chair", 0, 2),
+        ("office_chair", 0, 1),
     ],
     "kitchen": [
-        ("kitchen_counter", 2, 3), ("fridge", 1, 1), ("dining_table", 1, 2), ("table", 0, 1),
-        ("bar_stool", 1, 3), ("pedestal_table", 0, 1), ("shelf", 0, 1), ("sink", 0, 1),
+        ("kitchen_counter", 2, 3),
+        ("fridge", 1, 1),
+        ("dining_table", 1, 2),
+        ("table", 0, 1),
+        ("bar_stool", 1, 3),
+        ("pedestal_table", 0, 1),
+        ("shelf", 0, 1),
+        ("sink", 0, 1),
     ],
     "living_room": [
-        ("sofa", 1, 2), ("coffee_table", 1, 2), ("armchair", 0, 2), ("sideboard", 1, 1),
-        ("shelf", 1, 2), ("table", 0, 1), ("dining_table", 0, 1), ("pedestal_table", 0, 2),
+        ("sofa", 1, 2),
+        ("coffee_table", 1, 2),
+        ("armchair", 0, 2),
+        ("sideboard", 1, 1),
+        ("shelf", 1, 2),
+        ("table", 0, 1),
+        ("dining_table", 0, 1),
+        ("pedestal_table", 0, 2),
         ("chair", 0, 2),
     ],
     "bedroom": [
-        ("bed", 1, 1), ("nightstand", 1, 2), ("wardrobe", 1, 2), ("desk", 0, 1),
-        ("shelf", 0, 1), ("chair", 0, 1), ("office_chair", 0, 1),
+        ("bed", 1, 1),
+        ("nightstand", 1, 2),
+        ("wardrobe", 1, 2),
+        ("desk", 0, 1),
+        ("shelf", 0, 1),
+        ("chair", 0, 1),
+        ("office_chair", 0, 1),
     ],
     "bathroom": [
-        ("sink", 1, 2), ("toilet", 1, 1), ("bathtub", 0, 1), ("glass_partition", 0, 1),
+        ("sink", 1, 2),
+        ("toilet", 1, 1),
+        ("bathtub", 0, 1),
+        ("glass_partition", 0, 1),
         ("shelf", 0, 1),
     ],
 }
@@ -239,7 +263,9 @@ class _Placer:
         from sims.geometry import box, convex_overlap, transform
 
         x, y, th = pose
-        fp = transform(box("fp", 0, 0, built.width + 2 * gap, built.depth + 2 * gap, 0, 1), x, y, th)
+        fp = transform(
+            box("fp", 0, 0, built.width + 2 * gap, built.depth + 2 * gap, 0, 1), x, y, th
+        )
         bx0, by0, bx1, by1 = fp.bbox()
         if bx0 < 0 or by0 < 0 or bx1 > self.info.size_m[0] or by1 > self.info.size_m[1]:
             return False
@@ -475,8 +501,12 @@ def fig1_office() -> World:
             cylinder(f"leg_{i}", sx * hx, sy * hy, r, 0.0, h - 0.03)
             for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)))
         ]
-        return Built([*legs, box("top", 0, 0, w, d, h - 0.03, h)], w, d,
-                     {"width": w, "depth": d, "height": h, "leg_radius": r})
+        return Built(
+            [*legs, box("top", 0, 0, w, d, h - 0.03, h)],
+            w,
+            d,
+            {"width": w, "depth": d, "height": h, "leg_radius": r},
+        )
 
     # Three tables end to end along y at x = 4.5: the straight line from start to goal
     # passes under the middle one, between its legs.

@@ -1,0 +1,268 @@
+"""Global planner speed on the 384 x 384 aws_bookstore map, between far free corners.
+
+Prints the median wall time of ``AStarPlanner.plan`` (raw and smoothed) and, measured in the
+same run on the same grid, of baselines: a plain ``scipy.sparse.csgraph.dijkstra`` whose graph
+is built from scratch with ``coo_matrix`` on every call, the same csgraph search in A* form
+(octile potential, growing limit), and one run of a pure-Python heapq A*. All find the same
+optimal cost, which the script checks. Target: <= 100 ms per plan on one core.
+
+    python benchmarks/bench_astar.py [--repeats N]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import heapq  # noqa: E402
+import math  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy import ndimage, sparse  # noqa: E402
+from scipy.sparse import csgraph  # noqa: E402
+
+from navstack.grid import GridInfo  # noqa: E402
+from navstack.planning.astar import AStarParams, AStarPlanner  # noqa: E402
+
+MAP = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "aws_bookstore" / "map.yaml"
+if not MAP.exists():
+    MAP = Path("/work/shared/maps/aws_bookstore/map.yaml")
+INSCRIBED, INFLATION, K = 0.275, 0.55, 10.0
+MULT = 2.0
+
+
+def load_costmap() -> tuple[np.ndarray, GridInfo]:
+    """Bookstore costs: occupied 254, inflated costmap_2d style, unknown 255 where not inflated."""
+    try:
+        from navstack.mapio import load_map
+
+        grid = load_map(MAP)
+        info, occ, unknown = grid.info, grid.occupied, grid.unknown
+    except ImportError:  # mapio not written yet: read the PGM with pillow
+        from PIL import Image
+
+        img = np.asarray(Image.open(MAP.with_name("map.pgm")))[::-1]
+        info = GridInfo(
+            resolution=0.05, width=img.shape[1], height=img.shape[0], origin_x=-10.0, origin_y=-10.0
+        )
+        p = (255 - img.astype(np.float64)) / 255.0
+        occ, unknown = p > 0.65, (p >= 0.196) & (p <= 0.65)
+    d = ndimage.distance_transform_edt(~occ) * info.resolution
+    infl = np.where(d <= INFLATION, 252.0 * np.exp(-K * (d - INSCRIBED)), 0.0)
+    costs = np.where(d <= INSCRIBED, 253, np.minimum(infl, 252)).astype(np.uint8)
+    costs[unknown & (costs == 0)] = 255
+    costs[occ] = 254
+    return costs, info
+
+
+def far_corners(costs: np.ndarray) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """[row, col] pairs of free cells at opposite corners of the traversable region holding
+    the most free cells,
+    plus one pair whose goal lies outside it (a no-path query searches all that it reaches)."""
+    traversable = (costs < 253) | (costs == 255)
+    labels, _ = ndimage.label(traversable, structure=np.ones((3, 3)))
+    biggest = np.bincount(labels[costs == 0])[1:].argmax() + 1
+    cells = np.argwhere((labels == biggest) & (costs == 0))
+    s, d = cells.sum(axis=1), cells[:, 0] - cells[:, 1]
+    pick = lambda c: (int(c[0]), int(c[1]))  # noqa: E731
+    pairs = [
+        (pick(cells[s.argmin()]), pick(cells[s.argmax()])),
+        (pick(cells[d.argmin()]), pick(cells[d.argmax()])),
+    ]
+    outside = np.argwhere(traversable & (labels != biggest))
+    if len(outside):
+        pairs.append((pairs[0][0], pick(outside[len(outside) // 2])))
+    return pairs
+
+
+def step_weights(costs: np.ndarray) -> np.ndarray:
+    """(rows, cols) Smac 2D cell weights, inf on obstacles (allow_unknown, unknown = 255)."""
+    w = 1.0 + MULT * costs.astype(np.float64) / 252.0
+    w[(costs == 253) | (costs == 254)] = np.inf
+    return w
+
+
+def baseline_dijkstra(costs: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> float:
+    """Straightforward csgraph: build the 8-connected graph with coo_matrix, then dijkstra."""
+    rows, cols = costs.shape
+    w = step_weights(costs)
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    src, dst, val = [], [], []
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr == dc == 0:
+                continue
+            a = idx[max(0, -dr) : rows - max(0, dr), max(0, -dc) : cols - max(0, dc)]
+            b = idx[max(0, dr) : rows - max(0, -dr), max(0, dc) : cols - max(0, -dc)]
+            wb = w.ravel()[b.ravel()]
+            ok = np.isfinite(wb)
+            src.append(a.ravel()[ok])
+            dst.append(b.ravel()[ok])
+            val.append(math.hypot(dr, dc) * wb[ok])
+    n = rows * cols
+    graph = sparse.coo_matrix(
+        (np.concatenate(val), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
+    ).tocsr()
+    dist = csgraph.dijkstra(graph, indices=s[0] * cols + s[1])
+    return float(dist[g[0] * cols + g[1]])
+
+
+def csgraph_astar(costs: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> float:
+    """A* as Dijkstra on reduced costs w + h(v) - h(u) (octile h), doubling the limit."""
+    rows, cols = costs.shape
+    w = step_weights(costs).ravel()
+    rr, cc = np.divmod(np.arange(rows * cols), cols)
+    dr, dc = np.abs(rr - g[0]), np.abs(cc - g[1])
+    h = np.maximum(dr, dc) + (math.sqrt(2) - 1) * np.minimum(dr, dc)
+    graph = baseline_graph_cache(costs.shape)
+    src, dst, length = graph
+    data = length * w[dst] + h[dst] - h[src]
+    data = np.maximum(data, 0.0)  # float noise only: the octile potential is consistent
+    mat = sparse.csr_matrix((data, dst, _INDPTR[costs.shape]), shape=(rows * cols,) * 2)
+    si, gi = s[0] * cols + s[1], g[0] * cols + g[1]
+    limit = max(h[si], 1.0) * 0.1
+    while True:
+        dist = csgraph.dijkstra(mat, indices=si, limit=limit)
+        if np.isfinite(dist[gi]) or limit > 1e7:
+            return float(dist[gi] + h[si])
+        limit *= 2.0
+
+
+_GRAPHS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_INDPTR: dict[tuple[int, int], np.ndarray] = {}
+
+
+def baseline_graph_cache(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(src, dst, length) of all in-bounds 8-neighbour edges, CSR-ordered by source."""
+    if shape not in _GRAPHS:
+        rows, cols = shape
+        rr, cc = np.divmod(np.arange(rows * cols), cols)
+        offs = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if (a, b) != (0, 0)])
+        nr, nc = rr[:, None] + offs[:, 0], cc[:, None] + offs[:, 1]
+        ok = (nr >= 0) & (nr < rows) & (nc >= 0) & (nc < cols)
+        src = np.repeat(np.arange(rows * cols), ok.sum(axis=1))
+        dst = (nr * cols + nc)[ok]
+        length = np.broadcast_to(np.hypot(offs[:, 0], offs[:, 1]), ok.shape)[ok]
+        _GRAPHS[shape] = (src, dst.astype(np.int32), length)
+        _INDPTR[shape] = np.concatenate([[0], np.cumsum(ok.sum(axis=1))]).astype(np.int32)
+    return _GRAPHS[shape]
+
+
+def python_astar(costs: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> float:
+    """Compact pure-Python heapq A* over flat indices with precomputed offsets (octile h)."""
+    rows, cols = costs.shape
+    w = step_weights(costs).ravel().tolist()
+    offs = [
+        (dr * cols + dc, dr, dc, math.hypot(dr, dc))
+        for dr in (-1, 0, 1)
+        for dc in (-1, 0, 1)
+        if (dr, dc) != (0, 0)
+    ]
+    gr, gc = g
+    gi, si = gr * cols + gc, s[0] * cols + s[1]
+    best = {si: 0.0}
+    closed = set()
+    r2 = math.sqrt(2) - 1
+    heap = [(0.0, 0.0, si)]
+    while heap:
+        _, d, u = heapq.heappop(heap)
+        if u == gi:
+            return d
+        if u in closed:
+            continue
+        closed.add(u)
+        ur, uc = divmod(u, cols)
+        for off, dr, dc, length in offs:
+            vr, vc = ur + dr, uc + dc
+            if not (0 <= vr < rows and 0 <= vc < cols):
+                continue
+            v = u + off
+            nd = d + length * w[v]
+            if nd < best.get(v, math.inf):
+                best[v] = nd
+                ar, ac = abs(vr - gr), abs(vc - gc)
+                h = (ar + r2 * ac) if ar > ac else (ac + r2 * ar)
+                heapq.heappush(heap, (nd + h, nd, v))
+    return math.inf
+
+
+def median_ms(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(times)
+
+
+def bench_pair(
+    costs: np.ndarray, info: GridInfo, s: tuple[int, int], g: tuple[int, int], repeats: int
+) -> None:
+    """Time every method on one start/goal pair and print the table (ratios vs baseline)."""
+    raw = AStarPlanner(params=AStarParams(smooth_path=False))
+    smooth = AStarPlanner()
+    sxy, gxy = info.cell_to_world(np.array([s, g]))
+    raw.plan((costs, info), sxy, gxy)  # warm the topology cache
+    res = smooth.plan((costs, info), sxy, gxy)
+    ref = baseline_dijkstra(costs, s, g)
+    rows: list[tuple[str, float]] = []
+    if res.ok:
+        assert math.isclose(res.cost / info.resolution, ref, rel_tol=1e-9), (res.cost, ref)
+        assert math.isclose(csgraph_astar(costs, s, g), ref, rel_tol=1e-6)
+        length = float(np.hypot(*np.diff(res.path, axis=0).T).sum())
+        print(f"\n{s} -> {g}: path {length:.2f} m, cost {res.cost:.2f}, expanded {res.expanded}")
+        rows.append(
+            (
+                "AStarPlanner.plan (raw)",
+                median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats),
+            )
+        )
+        rows.append(
+            (
+                "AStarPlanner.plan (smoothed)",
+                median_ms(lambda: smooth.plan((costs, info), sxy, gxy), repeats),
+            )
+        )
+    else:
+        assert res.reason == "no_path" and math.isinf(ref), (res.reason, ref)
+        print(f"\n{s} -> {g}: unreachable goal, reason {res.reason!r}")
+        rows.append(
+            ("AStarPlanner.plan", median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats))
+        )
+    t_base = median_ms(lambda: baseline_dijkstra(costs, s, g), repeats)
+    rows.append(("baseline csgraph coo+dijkstra", t_base))
+    if res.ok:
+        rows.append(
+            (
+                "csgraph A* (octile, limit x2)",
+                median_ms(lambda: csgraph_astar(costs, s, g), repeats),
+            )
+        )
+    t0 = time.perf_counter()
+    py = python_astar(costs, s, g)
+    rows.append(("pure-Python heapq A* (1 run)", 1e3 * (time.perf_counter() - t0)))
+    assert math.isclose(py, ref, rel_tol=1e-9) or (math.isinf(py) and math.isinf(ref))
+    for name, ms in rows:
+        print(f"  {name:32s} {ms:8.1f} ms   baseline / this = {t_base / ms:5.2f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=20)
+    args = ap.parse_args()
+    costs, info = load_costmap()
+    print(f"map {MAP.parent.name}: {info.width} x {info.height} cells at {info.resolution} m")
+    for s, g in far_corners(costs):
+        bench_pair(costs, info, s, g, args.repeats)
+    print(f"\nmedian of {args.repeats} runs each; target <= 100 ms per plan on one core")
+
+
+if __name__ == "__main__":
+    main()

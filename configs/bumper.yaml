@@ -1,0 +1,43 @@
+# navstack stack config: the baseline plus a bumper layer that remembers every collision.
+#
+# Each bump marks its impact point LETHAL (a disc of `radius`) in the bumper layer. The marks
+# survive recovery clearing; with `bumper_persist_across_runs` they are also saved next to the
+# map and reloaded on the next run, so the robot avoids what it hit before.
+# Layout and keys as in configs/baseline.yaml.
+
+costmap:
+  robot_radius: 0.275
+  update_frequency: 5.0
+  plugins:
+    - name: static_layer
+      type: static
+      track_unknown_space: true
+    - name: bumper_layer
+      type: bumper
+      radius: 0.05               # metres around each impact point
+      combination: max           # marks also fill unknown cells
+    - name: inflation_layer      # always combined last: inflates bumper marks too
+      type: inflation
+      inflation_radius: 0.55
+      cost_scaling_factor: 10.0
+
+planner:
+  tolerance: 0.25
+  allow_unknown: true
+
+controller:
+  sim_time: 1.7
+  max_vel_x: 0.5
+  max_vel_theta: 1.5
+  xy_goal_tolerance: 0.2
+
+smoother:
+  max_velocity: [0.5, 1.5]
+  max_accel: [1.0, 3.0]
+  max_jerk: [5.0, 15.0]
+
+behavior:
+  backup_distance: 0.3
+  max_recoveries: 6
+
+bumper_persist_across_runs: true

@@ -1,0 +1,1 @@
+"""Planning: A* global planner, DWA local planner, ruckig velocity smoother."""

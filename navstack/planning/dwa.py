@@ -1,0 +1,497 @@
+"""Local planner: dynamic window approach over (v, omega) samples, Nav2 DWB style.
+
+Each control cycle samples ``vx_samples x vth_samples`` velocity pairs inside the window the
+acceleration limits allow within one control period, rolls every pair out for ``sim_time``
+seconds at once (numpy over samples x time steps; velocities ramp from the current ones at the
+acceleration limits, then hold), drops rollouts whose footprint meets an obstacle and scores
+the rest with weighted critics (lower is better):
+
+- ``path_dist``: distance (m) from the rollout's end to the local path, x path_distance_bias;
+- ``goal_dist``: distance (m) from the rollout's end to the local goal, the path point
+  ``lookahead_distance`` ahead of the robot's projection (or the path end), x goal_distance_bias;
+- ``obstacle``: highest normalised cost (cost / 252) along the rollout, x occdist_scale;
+- ``heading``: |yaw error| (rad) between the rollout's end heading and the path direction at its
+  nearest path point, x heading_bias;
+- ``oscillation``: Nav2 OscillationCritic: after the commanded v or omega changed sign, a
+  sample flipping that sign again is penalised by oscillation_scale until the robot has moved
+  ``oscillation_reset_dist`` or turned ``oscillation_reset_angle`` since the flip.
+
+Footprint (circular robot): by default a pose is valid when its centre cell costs less than
+INSCRIBED (253): inflation already encodes the robot radius, so this is the exact check for a
+round robot on an inflated costmap. ``footprint_check='footprint'`` also checks the whole
+disc of the robot (perimeter included): no LETHAL cell centre may lie within ``robot_radius``
+of the pose's cell centre (a distance transform of the lethal cells, cached per costmap), for
+costmaps whose inflation is smaller than the robot. A robot that already stands in inscribed
+space (after a bump) may leave it: then only LETHAL poses (and, for the footprint check, lethal
+cells inside the disc) invalidate a rollout.
+
+Before sampling, a rotation shim (Nav2 RotationShimController) turns the robot in place while
+the path direction (towards the path point ``forward_sampling_distance`` ahead) is more than
+``rotate_to_heading_angle`` off, until it is within ``rotate_to_heading_exit_angle``. Within
+``xy_goal_tolerance`` of the path end the goal is reached (latched, as Nav2's stateful goal
+checker) and the command is zero, after an in-place turn to ``goal_yaw`` if one was given and
+``yaw_goal_tolerance`` is set.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from navstack.costmap import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, NO_INFORMATION
+from navstack.errors import ConfigError
+from navstack.planning.astar import MAX_NON_OBSTACLE, as_costs, densify
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class DwaParams:
+    """Local planner parameters (Nav2 DWB names; distances in metres, critics per metre/rad)."""
+
+    controller_frequency: float = 10.0
+    sim_time: float = 1.7
+    #: Integration step (s) of the rollouts.
+    sim_dt: float = 0.05
+    vx_samples: int = 20
+    vth_samples: int = 20
+    #: Lowest forward speed; 0 = never reverse (the behaviour tree backs up on its own).
+    min_vel_x: float = 0.0
+    max_vel_x: float = 0.5
+    max_vel_theta: float = 1.5
+    acc_lim_x: float = 1.0
+    #: Deceleration magnitude (m/s^2).
+    decel_lim_x: float = 1.0
+    acc_lim_theta: float = 3.0
+    path_distance_bias: float = 32.0
+    goal_distance_bias: float = 24.0
+    occdist_scale: float = 10.0
+    heading_bias: float = 10.0
+    oscillation_scale: float = 100.0
+    oscillation_reset_dist: float = 0.05
+    oscillation_reset_angle: float = 0.2
+    #: Commands with |omega| (or |v|) below these do not count as a sign (oscillation critic).
+    oscillation_deadband_theta: float = 0.05
+    oscillation_deadband_x: float = 0.01
+    #: Local goal distance ahead along the path, and the local path window the critics see.
+    lookahead_distance: float = 1.0
+    prune_distance: float = 2.0
+    xy_goal_tolerance: float = 0.2
+    #: None: the goal is a position only.
+    yaw_goal_tolerance: float | None = None
+    #: Rotation shim: turn in place when the path is this far off (rad); None disables it.
+    rotate_to_heading_angle: float | None = 0.785
+    rotate_to_heading_exit_angle: float = 0.35
+    rotate_to_heading_omega: float = 1.0
+    forward_sampling_distance: float = 0.5
+    #: 'centre': centre cell < INSCRIBED; 'footprint': also no LETHAL cell inside the disc.
+    footprint_check: str = "centre"
+    #: NO_INFORMATION cells are free for the footprint (like a costmap not tracking unknown).
+    allow_unknown: bool = True
+
+    def __post_init__(self) -> None:
+        positive = [
+            "controller_frequency",
+            "sim_time",
+            "sim_dt",
+            "max_vel_theta",
+            "acc_lim_x",
+            "decel_lim_x",
+            "acc_lim_theta",
+            "lookahead_distance",
+            "prune_distance",
+            "rotate_to_heading_omega",
+            "forward_sampling_distance",
+        ]
+        for key in positive:
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"controller.{key} must be > 0, got {getattr(self, key)!r}")
+        non_negative = [
+            "path_distance_bias",
+            "goal_distance_bias",
+            "occdist_scale",
+            "heading_bias",
+            "oscillation_scale",
+            "oscillation_reset_dist",
+            "oscillation_reset_angle",
+            "oscillation_deadband_theta",
+            "oscillation_deadband_x",
+            "xy_goal_tolerance",
+        ]
+        for key in non_negative:
+            if not getattr(self, key) >= 0:
+                raise ConfigError(f"controller.{key} must be >= 0, got {getattr(self, key)!r}")
+        for key in ("vx_samples", "vth_samples"):
+            if not (isinstance(getattr(self, key), int) and getattr(self, key) >= 1):
+                raise ConfigError(
+                    f"controller.{key} must be an int >= 1, got {getattr(self, key)!r}"
+                )
+        if not self.min_vel_x <= self.max_vel_x:
+            raise ConfigError(
+                f"controller.min_vel_x must be <= max_vel_x ({self.max_vel_x}), "
+                f"got {self.min_vel_x!r}"
+            )
+        if self.max_vel_x <= 0:
+            raise ConfigError(f"controller.max_vel_x must be > 0, got {self.max_vel_x!r}")
+        if self.sim_dt > self.sim_time:
+            raise ConfigError(
+                f"controller.sim_dt must be <= sim_time ({self.sim_time}), got {self.sim_dt}"
+            )
+        if self.yaw_goal_tolerance is not None and not self.yaw_goal_tolerance > 0:
+            raise ConfigError(
+                "controller.yaw_goal_tolerance must be > 0 or null, "
+                f"got {self.yaw_goal_tolerance!r}"
+            )
+        if self.rotate_to_heading_angle is not None and not (
+            0 < self.rotate_to_heading_exit_angle <= self.rotate_to_heading_angle <= math.pi
+        ):
+            raise ConfigError(
+                "controller.rotate_to_heading_exit_angle and rotate_to_heading_angle must satisfy "
+                f"0 < exit <= angle <= pi, got {self.rotate_to_heading_exit_angle!r} and "
+                f"{self.rotate_to_heading_angle!r}"
+            )
+        if self.footprint_check not in ("centre", "footprint"):
+            raise ConfigError(
+                "controller.footprint_check must be 'centre' or 'footprint', "
+                f"got {self.footprint_check!r}"
+            )
+
+
+@dataclass
+class DwaResult:
+    """One control cycle: command ``(v, omega)``, and the chosen rollout ``trajectory`` (T, 3)
+    of ``(x, y, theta)`` for drawing.
+
+    ``reason``: 'following_path', 'rotating_to_heading', 'rotating_to_goal', 'goal_reached'
+    (ok, command zero), or 'no_valid_trajectory', 'empty_path' (not ok, command zero).
+    ``scores`` holds the chosen rollout's weighted critic scores and their ``total``.
+    """
+
+    v: float
+    omega: float
+    ok: bool
+    reason: str
+    trajectory: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    scores: dict[str, float] = field(default_factory=dict)
+    n_valid: int = 0
+    local_goal: np.ndarray | None = None
+
+
+def _wrap(a: np.ndarray | float) -> Any:
+    """Angles wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _sign(x: float, deadband: float) -> int:
+    return 0 if abs(x) <= deadband else (1 if x > 0 else -1)
+
+
+class DwaController:
+    """Dynamic window local planner for a circular differential-drive robot."""
+
+    def __init__(self, *, params: DwaParams | None = None, robot_radius: float) -> None:
+        if not robot_radius > 0:
+            raise ConfigError(f"controller.robot_radius must be > 0, got {robot_radius!r}")
+        self.params = params if params is not None else DwaParams()
+        self.robot_radius = float(robot_radius)
+        self._disc_cache: tuple[np.ndarray, float, np.ndarray] | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the latched goal, the rotation shim state and the oscillation history."""
+        self._goal_latched: np.ndarray | None = None
+        self._rotating = False
+        self._pose: Pose = (0.0, 0.0, 0.0)
+        self._last_sign = {"x": 0, "theta": 0}
+        self._flip_pose: dict[str, Pose | None] = {"x": None, "theta": None}
+
+    # ------------------------------------------------------------------ public
+
+    def compute(
+        self,
+        pose: Any,
+        velocity: Any,
+        path: np.ndarray,
+        costmap: Any,
+        *,
+        goal_yaw: float | None = None,
+    ) -> DwaResult:
+        """Velocity command for robot ``pose`` (x, y, theta) moving at ``velocity`` (v, omega)
+        along world ``path`` (K, 2) on ``costmap`` (``.costs``/``.info`` or (costs, info))."""
+        p = self.params
+        x, y, th = (float(c) for c in pose)
+        v0, w0 = (float(c) for c in velocity)
+        costs, info = as_costs(costmap)
+        path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+        if len(path) == 0:
+            return self._finish(DwaResult(0.0, 0.0, False, "empty_path"))
+        self._update_oscillation(x, y, th)
+        goal = path[-1]
+        if self._goal_latched is None or not np.allclose(self._goal_latched, goal):
+            self._goal_latched = None
+        if math.hypot(goal[0] - x, goal[1] - y) <= p.xy_goal_tolerance:
+            self._goal_latched = goal.copy()
+        if self._goal_latched is not None:
+            return self._at_goal(x, y, th, v0, w0, goal_yaw, costs, info)
+
+        dense = densify(path, 0.5 * info.resolution)
+        keep = np.concatenate([[True], np.hypot(*np.diff(dense, axis=0).T) > 1e-9])
+        dense = dense[keep]
+        seg = np.diff(dense, axis=0)
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+        yaws = np.arctan2(seg[:, 1], seg[:, 0]) if len(seg) else np.array([th])
+        yaws = np.concatenate([yaws, yaws[-1:]])
+        i0 = int(np.argmin(np.hypot(dense[:, 0] - x, dense[:, 1] - y)))
+        s0 = arc[i0]
+        window = (arc >= s0) & (arc <= s0 + p.prune_distance)
+        local, local_yaw = dense[window], yaws[window]
+        local_goal = self._point_at(dense, arc, s0 + p.lookahead_distance)
+
+        # Rotation shim: turn in place first when the path leaves far off our heading.
+        if p.rotate_to_heading_angle is not None:
+            carrot = self._point_at(dense, arc, s0 + p.forward_sampling_distance)
+            err = float(_wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th))
+            if abs(err) > p.rotate_to_heading_angle:
+                self._rotating = True
+            elif abs(err) < p.rotate_to_heading_exit_angle:
+                self._rotating = False
+            if self._rotating:
+                res = self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_heading")
+                if res is not None:
+                    res.local_goal = local_goal
+                    return self._finish(res)
+                self._rotating = False
+
+        vs, ws = self._window(v0, w0)
+        traj = self._rollouts(x, y, th, v0, w0, vs, ws)
+        valid, max_cost = self._check(traj, costs, info)
+        n_valid = int(valid.sum())
+        if n_valid == 0:
+            return self._finish(
+                DwaResult(0.0, 0.0, False, "no_valid_trajectory", local_goal=local_goal)
+            )
+
+        end = traj[:, -1, :]
+        d = np.hypot(end[:, None, 0] - local[None, :, 0], end[:, None, 1] - local[None, :, 1])
+        nearest = np.argmin(d, axis=1)
+        scores = {
+            "path_dist": p.path_distance_bias * d[np.arange(len(end)), nearest],
+            "goal_dist": p.goal_distance_bias
+            * np.hypot(end[:, 0] - local_goal[0], end[:, 1] - local_goal[1]),
+            "obstacle": p.occdist_scale * max_cost,
+            "heading": p.heading_bias * np.abs(_wrap(end[:, 2] - local_yaw[nearest])),
+            "oscillation": p.oscillation_scale * self._oscillating(vs, ws),
+        }
+        total = sum(scores.values())
+        total = np.where(valid, total, np.inf)
+        # Standing still is never progress: away from the goal, take it only when no moving
+        # rollout is valid (otherwise DWA settles in local minima at tight corners).
+        moving = valid & ((np.abs(vs) > 0.02) | (np.abs(ws) > 0.1))
+        if moving.any():
+            total = np.where(moving, total, np.inf)
+        best = int(np.argmin(total))
+        res = DwaResult(
+            v=float(vs[best]),
+            omega=float(ws[best]),
+            ok=True,
+            reason="following_path",
+            trajectory=traj[best],
+            scores={k: float(s[best]) for k, s in scores.items()} | {"total": float(total[best])},
+            n_valid=n_valid,
+            local_goal=local_goal,
+        )
+        return self._finish(res)
+
+    # ------------------------------------------------------------------ pieces
+
+    @staticmethod
+    def _point_at(dense: np.ndarray, arc: np.ndarray, s: float) -> np.ndarray:
+        """World point at arc length ``s`` along a densified path (clamped to its ends)."""
+        s = min(max(s, 0.0), arc[-1])
+        return np.array([np.interp(s, arc, dense[:, 0]), np.interp(s, arc, dense[:, 1])])
+
+    def _window(self, v0: float, w0: float) -> tuple[np.ndarray, np.ndarray]:
+        """(S,) target v and omega samples inside the dynamic window of one control period."""
+        p = self.params
+        dt = 1.0 / p.controller_frequency
+        v_lo = max(p.min_vel_x, min(v0 - p.decel_lim_x * dt, p.max_vel_x))
+        v_hi = min(p.max_vel_x, max(v0 + p.acc_lim_x * dt, p.min_vel_x))
+        w_lo = max(-p.max_vel_theta, min(w0 - p.acc_lim_theta * dt, p.max_vel_theta))
+        w_hi = min(p.max_vel_theta, max(w0 + p.acc_lim_theta * dt, -p.max_vel_theta))
+        v = np.linspace(v_lo, v_hi, p.vx_samples) if p.vx_samples > 1 else np.array([v_hi])
+        w = np.linspace(w_lo, w_hi, p.vth_samples) if p.vth_samples > 1 else np.array([0.0])
+        if w_lo < 0.0 < w_hi:
+            w = np.unique(np.concatenate([w, [0.0]]))
+        # Braking targets: stop at the deceleration limit, even below the window, so there is
+        # a safe choice when every rollout that keeps speed would collide.
+        brake = max(p.min_vel_x, 0.0)
+        if brake < v_lo:
+            v = np.concatenate([v, [brake]])
+        vv, ww = np.meshgrid(v, w, indexing="ij")
+        return vv.ravel(), ww.ravel()
+
+    def _rollouts(
+        self, x: float, y: float, th: float, v0: float, w0: float, vs: np.ndarray, ws: np.ndarray
+    ) -> np.ndarray:
+        """(S, T + 1, 3) poses of unicycle rollouts ramping from (v0, w0) to each target."""
+        p = self.params
+        n = max(round(p.sim_time / p.sim_dt), 1)
+        t = p.sim_dt * np.arange(1, n + 1)
+        dv = vs[:, None] - v0
+        v = v0 + np.clip(dv, -p.decel_lim_x * t, p.acc_lim_x * t)
+        w = w0 + np.clip(ws[:, None] - w0, -p.acc_lim_theta * t, p.acc_lim_theta * t)
+        theta = th + np.cumsum(w * p.sim_dt, axis=1)
+        mid = theta - 0.5 * w * p.sim_dt
+        px = x + np.cumsum(v * np.cos(mid) * p.sim_dt, axis=1)
+        py = y + np.cumsum(v * np.sin(mid) * p.sim_dt, axis=1)
+        out = np.empty((len(vs), n + 1, 3))
+        out[:, 0] = (x, y, th)
+        out[:, 1:, 0], out[:, 1:, 1], out[:, 1:, 2] = px, py, theta
+        return out
+
+    def _lookup(self, xy: np.ndarray, costs: np.ndarray, info: Any) -> np.ndarray:
+        """(..., 2) world points -> (...,) uint8 costs; off-grid reads LETHAL."""
+        shape = xy.shape[:-1]
+        rc = info.world_to_cell(xy.reshape(-1, 2))
+        inside = info.in_bounds(rc)
+        out = np.full(len(rc), LETHAL_OBSTACLE, dtype=np.uint8)
+        out[inside] = costs[rc[inside, 0], rc[inside, 1]]
+        return out.reshape(shape)
+
+    def _check(
+        self, traj: np.ndarray, costs: np.ndarray, info: Any
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(S,) valid rollouts and (S,) highest normalised cost along each (unknown reads 0)."""
+        p = self.params
+        c = self._lookup(traj[:, 1:, :2], costs, info)
+        start_cost = int(self._lookup(traj[:1, 0, :2], costs, info)[0])
+        unknown = c == NO_INFORMATION
+        blocked = c == LETHAL_OBSTACLE
+        escaping = start_cost == INSCRIBED_INFLATED_OBSTACLE
+        if not escaping:
+            blocked |= c == INSCRIBED_INFLATED_OBSTACLE
+        if not p.allow_unknown:
+            blocked |= unknown
+        if p.footprint_check == "footprint":
+            hit = self._disc_hits(costs, info)
+            rc = info.world_to_cell(traj[:, 1:, :2].reshape(-1, 2))
+            inside = info.in_bounds(rc)
+            disc = np.ones(len(rc), dtype=bool)
+            disc[inside] = hit[rc[inside, 0], rc[inside, 1]]
+            blocked |= disc.reshape(blocked.shape)
+        norm = np.where(unknown, 0.0, np.minimum(c, MAX_NON_OBSTACLE) / MAX_NON_OBSTACLE)
+        if escaping:
+            # Leaving inscribed space: score by where the rollout ends, so leaving wins.
+            norm = np.where(c >= INSCRIBED_INFLATED_OBSTACLE, 1.0, norm)
+            return ~blocked.any(axis=1), norm[:, -1] + norm.max(axis=1)
+        return ~blocked.any(axis=1), norm.max(axis=1)
+
+    def _disc_hits(self, costs: np.ndarray, info: Any) -> np.ndarray:
+        """(rows, cols) bool: a LETHAL cell centre lies within robot_radius of the cell centre."""
+        cache = self._disc_cache
+        if cache is not None and cache[1] == info.resolution and np.array_equal(cache[0], costs):
+            return cache[2]
+        lethal = costs == LETHAL_OBSTACLE
+        if lethal.any():
+            d = ndimage.distance_transform_edt(~lethal) * info.resolution
+            hit = d <= self.robot_radius
+        else:
+            hit = np.zeros(costs.shape, dtype=bool)
+        self._disc_cache = (costs.copy(), info.resolution, hit)
+        return hit
+
+    def _update_oscillation(self, x: float, y: float, th: float) -> None:
+        """Clear a recorded sign flip once the robot moved or turned far enough since it."""
+        p = self.params
+        for axis in ("x", "theta"):
+            fp = self._flip_pose[axis]
+            if fp is None:
+                continue
+            moved = math.hypot(x - fp[0], y - fp[1]) >= p.oscillation_reset_dist
+            turned = abs(float(_wrap(th - fp[2]))) >= p.oscillation_reset_angle
+            if moved or turned:
+                self._flip_pose[axis] = None
+        self._pose = (x, y, th)
+
+    def _oscillating(self, vs: np.ndarray, ws: np.ndarray) -> np.ndarray:
+        """(S,) 1.0 where a sample flips a sign that flipped recently (Nav2 oscillation)."""
+        p = self.params
+        out = np.zeros(len(vs))
+        for axis, cand, band in (
+            ("x", vs, p.oscillation_deadband_x),
+            ("theta", ws, p.oscillation_deadband_theta),
+        ):
+            s = self._last_sign[axis]
+            if self._flip_pose[axis] is not None and s != 0:
+                out += (np.sign(cand) == -s) & (np.abs(cand) > band)
+        return out
+
+    def _finish(self, res: DwaResult) -> DwaResult:
+        """Record the command for the oscillation critic and return the result."""
+        p = self.params
+        for axis, new, band in (
+            ("x", res.v, p.oscillation_deadband_x),
+            ("theta", res.omega, p.oscillation_deadband_theta),
+        ):
+            sn = _sign(new, band)
+            if sn == 0:
+                continue
+            if self._last_sign[axis] not in (0, sn):
+                self._flip_pose[axis] = self._pose
+            self._last_sign[axis] = sn
+        return res
+
+    def _rotate(
+        self,
+        x: float,
+        y: float,
+        th: float,
+        v0: float,
+        w0: float,
+        err: float,
+        costs: np.ndarray,
+        info: Any,
+        reason: str,
+    ) -> DwaResult | None:
+        """In-place turn towards ``err`` (rad) with a braking profile; None if it collides."""
+        p = self.params
+        dt = 1.0 / p.controller_frequency
+        w_max = min(p.rotate_to_heading_omega, p.max_vel_theta)
+        # Braking profile: the speed from which acc_lim_theta stops exactly at the target.
+        w_des = math.copysign(min(w_max, math.sqrt(2.0 * p.acc_lim_theta * abs(err))), err)
+        w_cmd = float(np.clip(w_des, w0 - p.acc_lim_theta * dt, w0 + p.acc_lim_theta * dt))
+        w_cmd = float(np.clip(w_cmd, -p.max_vel_theta, p.max_vel_theta))
+        v_cmd = max(0.0, v0 - p.decel_lim_x * dt) if v0 > 0 else min(0.0, v0 + p.acc_lim_x * dt)
+        traj = self._rollouts(x, y, th, v0, w0, np.array([v_cmd]), np.array([w_cmd]))
+        valid, _ = self._check(traj, costs, info)
+        if not valid[0]:
+            return None
+        return DwaResult(
+            v=v_cmd, omega=w_cmd, ok=True, reason=reason, trajectory=traj[0], n_valid=1
+        )
+
+    def _at_goal(
+        self,
+        x: float,
+        y: float,
+        th: float,
+        v0: float,
+        w0: float,
+        goal_yaw: float | None,
+        costs: np.ndarray,
+        info: Any,
+    ) -> DwaResult:
+        """Goal position reached: stop, or first turn in place to ``goal_yaw``."""
+        p = self.params
+        if goal_yaw is not None and p.yaw_goal_tolerance is not None:
+            err = float(_wrap(goal_yaw - th))
+            if abs(err) > p.yaw_goal_tolerance:
+                res = self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_goal")
+                if res is not None:
+                    return self._finish(res)
+        traj = np.array([[x, y, th]])
+        return self._finish(DwaResult(0.0, 0.0, True, "goal_reached", trajectory=traj))

@@ -1,0 +1,179 @@
+"""DWA local planner: doorway closed loop, goal, rotation shim, window, footprint, oscillation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from navstack.errors import ConfigError
+from navstack.grid import GridInfo
+from navstack.planning.astar import AStarPlanner
+from navstack.planning.dwa import DwaController, DwaParams
+from navstack.planning.smoother import SmootherParams, VelocitySmoother
+
+RES = 0.05
+RADIUS = 0.275
+
+
+def inflate(occupied: np.ndarray, *, inscribed: float = RADIUS, radius: float = 0.55) -> np.ndarray:
+    """costmap_2d inflation of a bool obstacle grid (uint8 costs)."""
+    d = ndimage.distance_transform_edt(~occupied) * RES
+    cost = np.where(d <= radius, 252.0 * np.exp(-10.0 * (d - inscribed)), 0.0)
+    cost = np.where(d <= inscribed, 253, np.minimum(cost, 252)).astype(np.uint8)
+    cost[occupied] = 254
+    return cost
+
+
+@pytest.fixture(scope="module")
+def doorway() -> tuple[np.ndarray, GridInfo]:
+    """6 x 4 m room split at x = 3 m by a 0.2 m wall with a 0.9 m gap centred at y = 2 m."""
+    info = GridInfo(resolution=RES, width=120, height=80)
+    xs, ys = info.cell_centres()
+    occ = (np.abs(xs - 3.0) <= 0.1) & (np.abs(ys - 2.0) >= 0.45)
+    return inflate(occ), info
+
+
+def open_floor(cols: int = 80, rows: int = 80) -> tuple[np.ndarray, GridInfo]:
+    info = GridInfo(resolution=RES, width=cols, height=rows)
+    return np.zeros(info.shape, np.uint8), info
+
+
+def straight_path(x0: float, x1: float, y: float) -> np.ndarray:
+    xs = np.arange(x0, x1 + 1e-9, RES)
+    return np.stack([xs, np.full_like(xs, y)], axis=-1)
+
+
+def test_robot_passes_a_doorway_and_reaches_the_goal_without_oscillating(doorway) -> None:
+    costs, info = doorway
+    goal = (5.0, 3.2)
+    plan = AStarPlanner().plan((costs, info), (1.0, 0.8), goal)
+    assert plan.ok
+    ctl = DwaController(robot_radius=RADIUS)
+    smoother = VelocitySmoother(params=SmootherParams(rate_hz=10.0))
+    x, y, th, v, w = 1.0, 0.8, 0.0, 0.0, 0.0
+    flips, last_sign, worst_cost, passed_door = 0, 0, 0, False
+    for _ in range(250):  # 25 s of robot time at 10 Hz
+        res = ctl.compute((x, y, th), (v, w), plan.path, (costs, info))
+        assert res.ok, res.reason
+        if res.reason == "goal_reached":
+            break
+        v, w = smoother.smooth((res.v, res.omega))
+        for _ in range(10):
+            th += w * 0.01
+            x += v * math.cos(th) * 0.01
+            y += v * math.sin(th) * 0.01
+        sign = 0 if abs(w) < 0.05 else int(np.sign(w))
+        flips += int(sign != 0 and last_sign != 0 and sign != last_sign)
+        last_sign = sign or last_sign
+        r, c = info.world_to_cell(np.array([x, y]))
+        worst_cost = max(worst_cost, int(costs[r, c]))
+        passed_door |= x > 3.3
+    assert res.reason == "goal_reached"
+    assert passed_door
+    assert math.hypot(x - goal[0], y - goal[1]) <= 0.2 + 0.05
+    assert worst_cost < 253
+    assert flips <= 4
+
+
+def test_robot_within_xy_goal_tolerance_stops_with_goal_reached() -> None:
+    costs, info = open_floor()
+    ctl = DwaController(robot_radius=RADIUS)
+    res = ctl.compute((2.9, 2.0, 0.0), (0.3, 0.0), straight_path(1.0, 3.0, 2.0), (costs, info))
+    assert res.ok and res.reason == "goal_reached"
+    assert (res.v, res.omega) == (0.0, 0.0)
+
+
+def test_path_behind_the_robot_makes_it_turn_in_place_towards_it_first() -> None:
+    costs, info = open_floor()
+    ctl = DwaController(robot_radius=RADIUS)
+    # Robot at (2, 2) facing +x; the path leaves towards -x, slightly to the robot's left.
+    path = np.stack([np.linspace(2.0, 0.5, 31), np.linspace(2.0, 2.3, 31)], axis=-1)
+    res = ctl.compute((2.0, 2.0, 0.0), (0.0, 0.0), path, (costs, info))
+    assert res.ok and res.reason == "rotating_to_heading"
+    assert res.v == 0.0
+    assert res.omega > 0.0
+
+
+def test_commands_stay_inside_the_dynamic_window_of_one_control_period() -> None:
+    costs, info = open_floor()
+    p = DwaParams()
+    ctl = DwaController(params=p, robot_radius=RADIUS)
+    path = np.stack([np.linspace(1.0, 3.5, 51), np.linspace(1.0, 3.0, 51)], axis=-1)
+    res = ctl.compute((1.0, 1.0, 0.3), (0.2, -0.4), path, (costs, info))
+    dt = 1.0 / p.controller_frequency
+    assert res.ok and res.reason == "following_path"
+    assert 0.2 - p.decel_lim_x * dt - 1e-9 <= res.v <= 0.2 + p.acc_lim_x * dt + 1e-9
+    assert -0.4 - p.acc_lim_theta * dt - 1e-9 <= res.omega <= -0.4 + p.acc_lim_theta * dt + 1e-9
+    assert res.trajectory.shape[1] == 3 and len(res.trajectory) > 2
+
+
+def test_robot_at_speed_just_before_a_wall_gets_no_valid_trajectory_and_a_zero_command() -> None:
+    info = GridInfo(resolution=RES, width=80, height=80)
+    occ = np.zeros(info.shape, bool)
+    occ[:, 50:] = True
+    costs = inflate(occ)
+    # Wall face at x = 2.5 m; inscribed space starts 0.275 m before it.
+    ctl = DwaController(robot_radius=RADIUS)
+    res = ctl.compute((2.17, 2.0, 0.0), (0.5, 0.0), straight_path(2.1, 3.5, 2.0), (costs, info))
+    assert not res.ok and res.reason == "no_valid_trajectory"
+    assert (res.v, res.omega) == (0.0, 0.0)
+
+
+def test_disc_footprint_check_rejects_poses_the_centre_check_lets_through() -> None:
+    # No inflation: a thin lethal line 0.15 m to the robot's side, inside its 0.275 m radius.
+    costs, info = open_floor()
+    costs[43, :] = 254  # row 43 spans y = 2.15..2.20 m
+    path = straight_path(1.0, 3.5, 2.0)
+    centre = DwaController(robot_radius=RADIUS)
+    disc = DwaController(params=DwaParams(footprint_check="footprint"), robot_radius=RADIUS)
+    assert centre.compute((1.0, 2.0, 0.0), (0.0, 0.0), path, (costs, info)).ok
+    res = disc.compute((1.0, 2.0, 0.0), (0.0, 0.0), path, (costs, info))
+    assert not res.ok and res.reason == "no_valid_trajectory"
+
+
+def test_second_omega_sign_flip_before_the_robot_moves_is_suppressed() -> None:
+    costs, info = open_floor()
+    path = straight_path(1.0, 3.5, 2.0)
+    here = (1.0, 2.0)
+    left_of_path = (*here, 0.08)  # facing left of the path: the best turn is negative
+    right_of_path = (*here, -0.08)  # the best turn is positive
+    params = DwaParams(oscillation_deadband_theta=0.01)
+    fresh = DwaController(params=params, robot_radius=RADIUS)
+    assert fresh.compute(right_of_path, (0.2, 0.0), path, (costs, info)).omega > 0.01
+
+    ctl = DwaController(params=params, robot_radius=RADIUS)
+    assert ctl.compute(right_of_path, (0.2, 0.0), path, (costs, info)).omega > 0.01
+    assert ctl.compute(left_of_path, (0.2, 0.0), path, (costs, info)).omega < -0.01  # a flip
+    res = ctl.compute(right_of_path, (0.2, 0.0), path, (costs, info))
+    assert res.omega <= 0.01
+    assert res.scores["oscillation"] == 0.0
+
+
+def test_goal_yaw_is_reached_by_turning_in_place_when_a_yaw_tolerance_is_set() -> None:
+    costs, info = open_floor()
+    ctl = DwaController(params=DwaParams(yaw_goal_tolerance=0.1), robot_radius=RADIUS)
+    path = straight_path(1.0, 3.0, 2.0)
+    res = ctl.compute((2.95, 2.0, 0.0), (0.0, 0.0), path, (costs, info), goal_yaw=1.5)
+    assert res.reason == "rotating_to_goal" and res.omega > 0 and res.v == 0.0
+    res = ctl.compute((2.95, 2.0, 1.45), (0.0, 0.0), path, (costs, info), goal_yaw=1.5)
+    assert res.reason == "goal_reached"
+
+
+def test_empty_path_gives_a_zero_command_and_not_ok() -> None:
+    costs, info = open_floor()
+    res = DwaController(robot_radius=RADIUS).compute(
+        (1, 1, 0), (0, 0), np.zeros((0, 2)), (costs, info)
+    )
+    assert not res.ok and res.reason == "empty_path" and (res.v, res.omega) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("sim_time", 0.0), ("vx_samples", 0), ("acc_lim_theta", -1.0), ("footprint_check", "box")],
+)
+def test_invalid_controller_parameters_raise_config_error_naming_the_key(key, value) -> None:
+    with pytest.raises(ConfigError, match=key):
+        DwaParams(**{key: value})
