@@ -1,0 +1,464 @@
+"""Whole-map collision segmentation with a collision network (paper Sec. III-B, DESIGN.md 6).
+
+For each orientation ``phi_k = k * 2 pi / K`` (map frame, K = 8 by default) the map is
+resampled onto a *canvas*: a lattice rotated by ``phi_k``, anchored at the centre of map cell
+[0, 0], whose axis -2 runs along ``forward = (cos phi, sin phi)`` and axis -1 along
+``left = (-sin phi, cos phi)``:
+
+    canvas[u, v] = map cell containing  centre(cell [0, 0]) + u * forward + v * left   (cells)
+
+(UNKNOWN off the map; the canvas spans every lattice point nearest to a map cell centre, plus
+n/2 cells before and n/2 - 1 after, which is the paper's UNKNOWN padding). An ``n x n`` window
+of the canvas is then exactly a :func:`~navstack.learning.patches.extract_patches` patch of
+the pose (lattice point, phi), so one FCN pass gives the patch classifier at every lattice
+point. "Rotating back" reads, for each map cell, the lattice point nearest its centre.
+
+- At multiples of 90 degrees the lattice *is* the map lattice, the canvas is an exact
+  permutation of the map (``np.rot90(np.flipud(map), 3 - phi / 90deg)``: the map rotated in
+  its image view, row 0 at the top) and the result equals the patch classifier at the cell
+  centre with heading phi, up to float summation order (tested to 1e-5).
+- At 45 degrees the nearest lattice point lies up to 0.71 cells from the cell centre; the
+  result equals the patch classifier at that lattice point's pose (tested to 1e-5), which is
+  the cell-centre patch shifted by that sub-cell offset (nearest-neighbour resampling).
+  Measured against the cell-centre patch: ~12 % of patch pixels differ near edges, and the
+  collision probability of a random network differs by at most ~0.2 (mean ~0.02); the
+  segmentation tests pin these bounds.
+
+The per-cell maximum over orientations is the result; cells UNKNOWN in the map are NaN.
+Big canvases are cut into tiles (exact: the networks are translation equivariant; tiles start
+at multiples of the pooled FCN's stride 4 and overlap it by one output).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from navstack.grid import UNKNOWN, GridInfo, OccupancyGrid
+from navstack.learning.models import CollisionNet
+from navstack.learning.patches import _gather_framed, padded_map, snap_trig
+
+#: Output cells per tile side when a canvas is cut into tiles (a multiple of 4).
+DEFAULT_TILE = 256
+
+#: Input cells per network batch (peak activations ~0.55 kB per input cell for n = 60).
+BATCH_CELLS = 1 << 19
+
+DtypeLike = torch.dtype | str
+
+_DTYPES = {
+    "float32": torch.float32,
+    "fp32": torch.float32,
+    "bfloat16": torch.bfloat16,
+    "bf16": torch.bfloat16,
+    "float16": torch.float16,
+    "fp16": torch.float16,
+}
+
+
+def _dtype(dtype: DtypeLike) -> torch.dtype:
+    if isinstance(dtype, torch.dtype):
+        if not dtype.is_floating_point:
+            raise ValueError(f"dtype must be a floating point torch dtype, got {dtype}")
+        return dtype
+    try:
+        return _DTYPES[str(dtype).lower()]
+    except KeyError:
+        raise ValueError(f"dtype must be one of {', '.join(_DTYPES)}, got {dtype!r}") from None
+
+
+def _orientation_count(orientations: object) -> int:
+    if isinstance(orientations, bool) or not isinstance(orientations, (int, np.integer)):
+        raise ValueError(f"orientations must be a positive int, got {orientations!r}")
+    if orientations < 1:
+        raise ValueError(f"orientations must be >= 1, got {orientations}")
+    return int(orientations)
+
+
+def orientation_angles(orientations: int = 8) -> np.ndarray:
+    """(K,) map-frame headings k * 2 pi / K, k = 0..K-1, in radians."""
+    k = _orientation_count(orientations)
+    return np.arange(k) * (2.0 * math.pi / k)
+
+
+def influence_radius(n: int, orientations: int = 8) -> int:
+    """Cells (Chebyshev) within which a map change can alter the segmentation of a cell.
+
+    A learned layer that re-segments a changed window must recompute the window grown by
+    this many cells: n / 2 when all orientations are multiples of 90 degrees, else
+    n/2 * sqrt(2) plus the sub-cell lattice offset and the nearest-neighbour rounding.
+    """
+    c = n // 2
+    k = _orientation_count(orientations)
+    if 4 % k == 0:
+        return c
+    return math.ceil(c * math.sqrt(2.0) + 0.5 * math.sqrt(2.0) + 0.5) + 1
+
+
+def collision_probability(logits: torch.Tensor) -> torch.Tensor:
+    """(B, 2, ...) logits (free, collision) -> (B, ...) float32 softmax collision probability."""
+    return torch.softmax(logits.float(), dim=1)[:, 1]
+
+
+def _model_device(model: torch.nn.Module, device: str | torch.device | None) -> torch.device:
+    p = next(model.parameters(), None)
+    here = p.device if p is not None else torch.device("cpu")
+    if device is None:
+        return here
+    dev = torch.device(device)
+    if dev != here:
+        model.to(dev)  # nn.Module.to is in place
+        p = next(model.parameters(), None)
+        dev = p.device if p is not None else dev
+    return dev
+
+
+class _Runner:
+    """Runs a model in inference mode on a device with optional autocast."""
+
+    def __init__(
+        self, model: CollisionNet, device: str | torch.device | None, dtype: DtypeLike
+    ) -> None:
+        self.model = model
+        self.device = _model_device(model, device)
+        self.dtype = _dtype(dtype)
+
+    def __call__(self, batch: np.ndarray) -> np.ndarray:
+        """(B, H, W) float32 inputs -> (B, H - n + 1, W - n + 1) float32 collision probs."""
+        x = torch.from_numpy(np.ascontiguousarray(batch, dtype=np.float32))[:, None]
+        x = x.to(self.device)
+        was_training = self.model.training
+        self.model.eval()
+        try:
+            with torch.inference_mode():
+                if self.dtype == torch.float32:
+                    logits = self.model(x)
+                else:
+                    with torch.autocast(self.device.type, dtype=self.dtype):
+                        logits = self.model(x)
+                return collision_probability(logits).cpu().numpy()
+        finally:
+            self.model.train(was_training)
+
+
+def classify_patches(
+    model: CollisionNet,
+    patches: np.ndarray,
+    *,
+    batch_size: int = 4096,
+    device: str | torch.device | None = None,
+    dtype: DtypeLike = torch.float32,
+) -> np.ndarray:
+    """(N, n, n) patches -> (N,) float32 collision probabilities: the patch classifier."""
+    p = np.asarray(patches, dtype=np.float32)
+    n = model.input_size
+    if p.ndim != 3 or p.shape[1:] != (n, n):
+        raise ValueError(f"patches must be (N, {n}, {n}), got shape {p.shape}")
+    run = _Runner(model, device, dtype)
+    out = np.empty(len(p), dtype=np.float32)
+    for s in range(0, len(p), batch_size):
+        out[s : s + batch_size] = run(p[s : s + batch_size]).reshape(-1)
+    return out
+
+
+@dataclass(frozen=True)
+class _Window:
+    row0: int
+    row1: int
+    col0: int
+    col1: int
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.row1 - self.row0, self.col1 - self.col0)
+
+
+def _window(window: object, shape: tuple[int, int]) -> _Window:
+    """A (row0, row1, col0, col1) tuple, an object with those attributes (CellWindow) or a
+    pair of slices -> a validated in-bounds, non-empty window."""
+    if all(hasattr(window, a) for a in ("row0", "row1", "col0", "col1")):
+        vals = (window.row0, window.row1, window.col0, window.col1)  # type: ignore[attr-defined]
+    elif isinstance(window, Sequence) and len(window) == 2 and all(
+        isinstance(s, slice) for s in window
+    ):
+        rs, cs = window
+        r = range(shape[0])[rs]
+        c = range(shape[1])[cs]
+        if r.step != 1 or c.step != 1:
+            raise ValueError(f"window slices must have step 1, got {window!r}")
+        vals = (r.start, r.stop, c.start, c.stop)
+    elif isinstance(window, Sequence) and len(window) == 4:
+        vals = tuple(window)
+    else:
+        raise ValueError(f"window must be (row0, row1, col0, col1) or two slices, got {window!r}")
+    r0, r1, c0, c1 = (int(v) for v in vals)
+    if not (0 <= r0 < r1 <= shape[0] and 0 <= c0 < c1 <= shape[1]):
+        raise ValueError(
+            f"window rows {r0}:{r1}, cols {c0}:{c1} must be non-empty and inside the "
+            f"{shape[0]} x {shape[1]} map"
+        )
+    return _Window(r0, r1, c0, c1)
+
+
+@dataclass
+class _Canvas:
+    """One orientation's canvas and where each window cell reads its output."""
+
+    values: np.ndarray  # (Hc, Wc) float32
+    out_u: np.ndarray  # (h, w) int64 output row of each window cell
+    out_v: np.ndarray  # (h, w) int64 output col
+
+
+def _canvas(padded: np.ndarray, n: int, phi: float, win: _Window) -> _Canvas:
+    """The rotated-lattice canvas of heading ``phi`` covering the cells of ``win``."""
+    c = n // 2
+    cs, sn = (float(v) for v in snap_trig(phi))
+    rows = np.arange(win.row0, win.row1, dtype=np.float64)[:, None]
+    cols = np.arange(win.col0, win.col1, dtype=np.float64)[None, :]
+    # lattice coordinates of each cell centre relative to the anchor (centre of cell [0, 0])
+    ua = np.rint(cols * cs + rows * sn).astype(np.int64)
+    vb = np.rint(-cols * sn + rows * cs).astype(np.int64)
+    u_lo, v_lo = int(ua.min()), int(vb.min())
+    u = np.arange(u_lo - c, int(ua.max()) + n - c, dtype=np.float64)[:, None]
+    v = np.arange(v_lo - c, int(vb.max()) + n - c, dtype=np.float64)[None, :]
+    # map point (cells) = (0.5, 0.5) + u * forward + v * left; +1 for the frame of `padded`
+    xf = 1.5 + u * cs - v * sn
+    yf = 1.5 + u * sn + v * cs
+    return _Canvas(_gather_framed(padded, xf, yf), ua - u_lo, vb - v_lo)
+
+
+def _tiles(h: int, w: int, n: int, tile: int, stride: int) -> list[tuple[slice, slice, int, int]]:
+    """Tiles of an (h, w) canvas: (input rows, input cols, kept output rows, kept cols)."""
+    ho, wo = h - n + 1, w - n + 1
+    ext = 1 if stride > 1 else 0  # one more output keeps the stride-4 interpolation exact
+    out = []
+    for r in range(0, ho, tile):
+        kr = min(tile, ho - r)
+        for q in range(0, wo, tile):
+            kq = min(tile, wo - q)
+            rows = slice(r, min(h, r + kr + ext + n - 1))
+            cols = slice(q, min(w, q + kq + ext + n - 1))
+            out.append((rows, cols, kr, kq))
+    return out
+
+
+def _run_canvases(
+    run: _Runner, canvases: list[np.ndarray], *, tile: int, batch_cells: int = BATCH_CELLS
+) -> list[np.ndarray]:
+    """FCN collision probabilities of each canvas: (Hc - n + 1, Wc - n + 1) float32 each."""
+    model = run.model
+    n = model.input_size
+    stride = int(getattr(model, "output_stride", 1))
+    if tile % 4 != 0 or tile < 4:
+        raise ValueError(f"tile must be a positive multiple of 4, got {tile}")
+    outs = [np.empty((h - n + 1, w - n + 1), dtype=np.float32) for h, w in (c.shape for c in canvases)]
+    jobs: dict[tuple[int, int], list[tuple[int, slice, slice, int, int]]] = {}
+    for ci, cv in enumerate(canvases):
+        for rows, cols, kr, kq in _tiles(*cv.shape, n, tile, stride):
+            shape = (rows.stop - rows.start, cols.stop - cols.start)
+            jobs.setdefault(shape, []).append((ci, rows, cols, kr, kq))
+    for (h, w), items in jobs.items():
+        per_batch = max(1, batch_cells // (h * w))
+        for s in range(0, len(items), per_batch):
+            group = items[s : s + per_batch]
+            probs = run(np.stack([canvases[ci][rows, cols] for ci, rows, cols, _, _ in group]))
+            for p, (ci, rows, cols, kr, kq) in zip(probs, group, strict=True):
+                outs[ci][rows.start : rows.start + kr, cols.start : cols.start + kq] = p[:kr, :kq]
+    return outs
+
+
+def segment_orientations(
+    model: CollisionNet,
+    trinary: np.ndarray,
+    *,
+    orientations: int = 8,
+    window: object = None,
+    device: str | torch.device | None = None,
+    dtype: DtypeLike = torch.float32,
+    tile: int = DEFAULT_TILE,
+) -> np.ndarray:
+    """(K, h, w) float32 collision probability per orientation k * 360 / K degrees for the
+    cells of ``window`` (the whole map by default), unknown cells not masked.
+
+    Entry ``[k, r, c]`` is the network's output for the pose at cell [row0 + r, col0 + c]
+    with map-frame heading ``orientation_angles(K)[k]`` (module docstring for the lattice).
+    """
+    t = np.asarray(trinary, dtype=np.float32)
+    if t.ndim != 2:
+        raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
+    win = _window((0, t.shape[0], 0, t.shape[1]) if window is None else window, t.shape)
+    run = _Runner(model, device, dtype)
+    padded = padded_map(t)
+    n = model.input_size
+    canvases = [_canvas(padded, n, float(phi), win) for phi in orientation_angles(orientations)]
+    probs = _run_canvases(run, [cv.values for cv in canvases], tile=tile)
+    return np.stack([p[cv.out_u, cv.out_v] for p, cv in zip(probs, canvases, strict=True)])
+
+
+def _unknown(trinary: np.ndarray) -> np.ndarray:
+    return np.isnan(trinary) | (trinary == np.float32(UNKNOWN))
+
+
+def segment(
+    model: CollisionNet,
+    grid_trinary: np.ndarray,
+    info: GridInfo | None = None,
+    *,
+    orientations: int = 8,
+    device: str | torch.device | None = None,
+    dtype: DtypeLike = torch.float32,
+    tile: int = DEFAULT_TILE,
+) -> np.ndarray:
+    """(rows, cols) float32 collision probability of a trinary map: the max over
+    ``orientations`` headings of the network output; NaN where the map is UNKNOWN.
+
+    The map must be at the model's resolution (see :func:`segment_map` otherwise); ``info``
+    only checks the shape. ``device=None`` runs where the model is (a given device moves the
+    model there); ``dtype`` ``torch.bfloat16`` runs under ``torch.autocast``.
+    """
+    t = np.asarray(grid_trinary, dtype=np.float32)
+    if info is not None and t.shape != info.shape:
+        raise ValueError(f"trinary map shape {t.shape} != grid shape {info.shape}")
+    return segment_window(
+        model, t, None, orientations=orientations, device=device, dtype=dtype, tile=tile
+    )
+
+
+def segment_window(
+    model: CollisionNet,
+    grid_trinary: np.ndarray,
+    window: object,
+    *,
+    orientations: int = 8,
+    device: str | torch.device | None = None,
+    dtype: DtypeLike = torch.float32,
+    tile: int = DEFAULT_TILE,
+) -> np.ndarray:
+    """(row1 - row0, col1 - col0) float32 segmentation of the cells of ``window`` only,
+    equal to ``segment(model, grid_trinary)[window]``: the canvases read the whole map
+    around the window and share the full map's lattice. ``window`` is (row0, row1, col0,
+    col1), a ``CellWindow`` or a pair of slices; ``None`` is the whole map."""
+    t = np.asarray(grid_trinary, dtype=np.float32)
+    if t.ndim != 2:
+        raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
+    win = _window((0, t.shape[0], 0, t.shape[1]) if window is None else window, t.shape)
+    probs = segment_orientations(
+        model,
+        t,
+        orientations=orientations,
+        window=win,
+        device=device,
+        dtype=dtype,
+        tile=tile,
+    ).max(axis=0)
+    probs[_unknown(t[win.row0 : win.row1, win.col0 : win.col1])] = np.nan
+    return probs
+
+
+# -- resolution --------------------------------------------------------------------------------
+
+
+def _same_resolution(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(a, b)
+
+
+def resampled_info(info: GridInfo, resolution: float) -> GridInfo:
+    """The grid at ``resolution`` with the same origin covering (at least) ``info``'s extent."""
+    if not resolution > 0:
+        raise ValueError(f"resolution must be > 0, got {resolution!r}")
+    scale = info.resolution / resolution
+    return GridInfo(
+        resolution=float(resolution),
+        width=max(1, math.ceil(info.width * scale - 1e-9)),
+        height=max(1, math.ceil(info.height * scale - 1e-9)),
+        origin_x=info.origin_x,
+        origin_y=info.origin_y,
+        origin_yaw=info.origin_yaw,
+    )
+
+
+def resample_trinary(
+    trinary: np.ndarray, info: GridInfo, resolution: float
+) -> tuple[np.ndarray, GridInfo]:
+    """A trinary map resampled to ``resolution`` by nearest neighbour: each new cell takes
+    the old cell containing its centre (UNKNOWN past the old extent). Exact duplication when
+    the old resolution is an integer multiple of the new one."""
+    new = resampled_info(info, resolution)
+    if _same_resolution(info.resolution, resolution):
+        return np.asarray(trinary, dtype=np.float32).copy(), new
+    ratio = resolution / info.resolution
+    y = (np.arange(new.height) + 0.5) * ratio
+    x = (np.arange(new.width) + 0.5) * ratio
+    out = _gather_framed(padded_map(trinary), x[None, :] + 1.0, y[:, None] + 1.0)
+    return out, new
+
+
+def resample_back(values: np.ndarray, new: GridInfo, info: GridInfo) -> np.ndarray:
+    """(new rows, new cols) probabilities on ``new`` -> (rows, cols) on ``info`` (same origin):
+    each cell takes the max over the ``new`` cells whose centres fall inside it (conservative
+    for collisions), or, where none does, the ``new`` cell containing its centre."""
+    v = np.asarray(values, dtype=np.float32)
+    if _same_resolution(info.resolution, new.resolution) and v.shape == info.shape:
+        return v.copy()
+    ratio = new.resolution / info.resolution
+    # nearest: the new cell containing each old centre
+    ry = np.minimum(((np.arange(info.height) + 0.5) / ratio).astype(np.int64), new.height - 1)
+    rx = np.minimum(((np.arange(info.width) + 0.5) / ratio).astype(np.int64), new.width - 1)
+    out = v[ry[:, None], rx[None, :]].copy()
+    # max over new centres inside each old cell
+    oy = ((np.arange(new.height) + 0.5) * ratio).astype(np.int64)
+    ox = ((np.arange(new.width) + 0.5) * ratio).astype(np.int64)
+    keep_y, keep_x = oy < info.height, ox < info.width
+    vv = v[np.ix_(keep_y, keep_x)]
+    oyy, oxx = np.meshgrid(oy[keep_y], ox[keep_x], indexing="ij")
+    acc = np.full(info.shape, -np.inf, dtype=np.float32)
+    np.fmax.at(acc, (oyy.ravel(), oxx.ravel()), vv.ravel())
+    hit = np.zeros(info.shape, dtype=bool)
+    hit[oyy.ravel(), oxx.ravel()] = True
+    out[hit] = acc[hit]
+    out[np.isneginf(out)] = np.nan
+    return out
+
+
+def segment_map(
+    grid: OccupancyGrid,
+    model: CollisionNet,
+    model_resolution: float = 0.05,
+    *,
+    orientations: int = 8,
+    device: str | torch.device | None = None,
+    dtype: DtypeLike = torch.float32,
+    tile: int = DEFAULT_TILE,
+) -> OccupancyGrid:
+    """Collision-probability grid of an occupancy map, on the map's own grid.
+
+    The map's trinary view (map_server thresholds) is resampled to ``model_resolution`` by
+    nearest neighbour when it differs (:func:`resample_trinary`), segmented, and brought back
+    with :func:`resample_back` (max over the model cells inside each map cell); cells unknown
+    in the map are NaN. ``meta`` records the model and the settings.
+    """
+    trinary = grid.trinary()
+    work, work_info = resample_trinary(trinary, grid.info, model_resolution)
+    raw = segment_orientations(
+        model, work, orientations=orientations, device=device, dtype=dtype, tile=tile
+    ).max(axis=0)
+    probs = resample_back(raw, work_info, grid.info)
+    probs[_unknown(trinary)] = np.nan
+    meta = {
+        "source": "segmentation",
+        "model_type": getattr(model, "model_type", type(model).__name__),
+        "input_size": model.input_size,
+        "model_resolution": float(model_resolution),
+        "orientations": int(orientations),
+    }
+    return OccupancyGrid(
+        info=grid.info,
+        data=probs,
+        occupied_thresh=grid.occupied_thresh,
+        free_thresh=grid.free_thresh,
+        meta=meta,
+    )
