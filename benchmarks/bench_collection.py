@@ -79,8 +79,15 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        out = collect("train", Path(tmp) / "ds", examples, workers=args.workers, seed=0,
-                      worlds=subset, progress=False)
+        out = collect(
+            "train",
+            Path(tmp) / "ds",
+            examples,
+            workers=args.workers,
+            seed=0,
+            worlds=subset,
+            progress=False,
+        )
         wall = time.perf_counter() - t0
         m = json.loads((out / "manifest.json").read_text())
 
@@ -89,17 +96,25 @@ def main() -> None:
     rate = examples / wall
     hours = m["driving_time_s"] / 3600.0 * TARGET_EXAMPLES / examples
     pos = m["positives"] / examples
-    print(f"subset: {len(subset)} of {len(train)} train worlds, {examples} examples "
-          f"({per_world} per world), {args.workers} workers")
+    print(
+        f"subset: {len(subset)} of {len(train)} train worlds, {examples} examples "
+        f"({per_world} per world), {args.workers} workers"
+    )
     print(f"  wall {wall:.1f} s -> {rate:.0f} examples/s")
-    print(f"  extrapolated 200k train collection: {est:.0f} s = {est / 60:.1f} min "
-          f"(target <= {TARGET_SECONDS / 60:.0f} min: {'OK' if est <= TARGET_SECONDS else 'MISS'})")
-    print(f"  simulated driving for 200k: {hours:.1f} h "
-          f"(paper: {PAPER_EXAMPLES} examples from ~{PAPER_HOURS:.0f} h, i.e. "
-          f"{PAPER_HOURS * 3600 / PAPER_EXAMPLES:.2f} s/example; here "
-          f"{m['driving_time_s'] / examples:.2f} s/example)")
-    print(f"  class balance: {m['positives']} collision ({100 * pos:.1f}%), "
-          f"{m['negatives']} free ({100 * (1 - pos):.1f}%); {m['drives']} drives")
+    print(
+        f"  extrapolated 200k train collection: {est:.0f} s = {est / 60:.1f} min "
+        f"(target <= {TARGET_SECONDS / 60:.0f} min: {'OK' if est <= TARGET_SECONDS else 'MISS'})"
+    )
+    print(
+        f"  simulated driving for 200k: {hours:.1f} h "
+        f"(paper: {PAPER_EXAMPLES} examples from ~{PAPER_HOURS:.0f} h, i.e. "
+        f"{PAPER_HOURS * 3600 / PAPER_EXAMPLES:.2f} s/example; here "
+        f"{m['driving_time_s'] / examples:.2f} s/example)"
+    )
+    print(
+        f"  class balance: {m['positives']} collision ({100 * pos:.1f}%), "
+        f"{m['negatives']} free ({100 * (1 - pos):.1f}%); {m['drives']} drives"
+    )
 
     world = generate_world("office", 0)
     n = 3000
@@ -109,8 +124,10 @@ def main() -> None:
     t0 = time.perf_counter()
     got, _ = physics_examples(world, n, np.random.default_rng(0))
     stepped = (time.perf_counter() - t0) / got
-    print(f"drive cost per example (office_0, no map): swept-circle {1e6 * exact:.0f} us, "
-          f"stepped physics {1e6 * stepped:.0f} us -> {stepped / exact:.1f}x faster")
+    print(
+        f"drive cost per example (office_0, no map): swept-circle {1e6 * exact:.0f} us, "
+        f"stepped physics {1e6 * stepped:.0f} us -> {stepped / exact:.1f}x faster"
+    )
 
 
 if __name__ == "__main__":

@@ -111,7 +111,165 @@ def _add_tree(sub) -> None:
     p.set_defaults(handler=_cmd_tree)
 
 
-_COMMANDS: list[Callable] = [_add_world, _add_run, _add_tree]
+def _add_collect(sub) -> None:
+    from sims.collection import add_collect_arguments
+
+    p = sub.add_parser(
+        "collect",
+        help="collect bump examples by teleport-and-drive in a world split",
+        description="Teleport the robot to random free poses and drive forward until it bumps: "
+        "bumps are collision examples, every second of free driving gives free examples. "
+        "Writes per-world occupancy maps and an example table.",
+    )
+    add_collect_arguments(p)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from navstack.learning.dataset import load_dataset
+    from navstack.learning.training import TrainParams, train_to_directory
+
+    ds = load_dataset(args.data)
+    if args.examples and args.examples < len(ds):
+        idx = np.sort(np.random.default_rng(args.seed).permutation(len(ds))[: args.examples])
+        ds = ds.subset(idx)
+    val = load_dataset(args.val) if args.val else None
+    params = TrainParams(
+        input_size=args.patch,
+        model_type=args.model,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+        bf16=args.bf16,
+    )
+    out = train_to_directory(ds, args.out, params=params, val_set=val, progress=not args.quiet)
+    print(f"wrote {out}/config.yml, model.pkl, train_log.json, training_curves.png")
+    return 0
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train a collision network on a collected dataset",
+        description="Train on bump examples with the paper's settings (weighted cross-entropy "
+        "w=2, SGD lr 0.025 halved each epoch, 10 epochs, batch 32).",
+    )
+    p.add_argument("data", help="dataset directory from `navstack collect`")
+    p.add_argument("--patch", type=int, default=60, help="input size n (divisible by 4)")
+    p.add_argument(
+        "--model", default="dilated_fcn_lenet", help="dilated_fcn_lenet, lenet or fcn_lenet"
+    )
+    p.add_argument("--out", required=True, help="checkpoint directory to write")
+    p.add_argument("--val", help="validation dataset (AP after each epoch)")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=0.025)
+    p.add_argument("--examples", type=int, default=0, help="seeded subset size (0 = all)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--bf16",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="bf16 autocast (default on; --no-bf16 for fp32)",
+    )
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(handler=_cmd_train)
+
+
+def _cmd_segment(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from navstack.grid import OccupancyGrid
+    from navstack.layers.learned import BUNDLED_MODEL
+    from navstack.learning.checkpoint import load_checkpoint
+    from navstack.learning.segmentation import segment_map
+    from navstack.mapio import load_map, save_map
+
+    grid = load_map(args.map)
+    model, cfg = load_checkpoint(args.model or BUNDLED_MODEL)
+    seg = segment_map(grid, model, cfg.resolution, orientations=args.orientations)
+    out = Path(args.out)
+    if out.suffix not in (".yaml", ".yml"):
+        out = out.with_suffix(".yaml")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_map(
+        OccupancyGrid(info=grid.info, data=seg.data, occupied_thresh=0.5, free_thresh=0.4999),
+        out,
+        mode="scale",
+        image_format="png",
+    )
+    np.save(out.with_suffix(".npy"), seg.data.astype(np.float32))
+    _heatmap(grid, seg.data, out.with_suffix(".heatmap.png"))
+    known = ~np.isnan(seg.data)
+    print(
+        f"{args.map}: {int((seg.data[known] >= 0.5).sum())} of {int(known.sum())} known cells "
+        f"predicted in collision; wrote {out}, {out.with_suffix('.npy')}, "
+        f"{out.with_suffix('.heatmap.png')}"
+    )
+    return 0
+
+
+def _heatmap(grid, probs, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    w, h = grid.info.size_m
+    ext = (grid.info.origin_x, grid.info.origin_x + w, grid.info.origin_y, grid.info.origin_y + h)
+    fig, ax = plt.subplots(figsize=(7, 7 * h / max(w, 1e-9) + 0.5))
+    ax.imshow(
+        np.where(grid.occupied, 0.0, 1.0),
+        cmap="gray",
+        origin="lower",
+        extent=ext,
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+    )
+    im = ax.imshow(
+        np.ma.masked_invalid(probs),
+        cmap="magma_r",
+        origin="lower",
+        extent=ext,
+        vmin=0,
+        vmax=1,
+        alpha=0.75,
+        interpolation="nearest",
+    )
+    fig.colorbar(im, ax=ax, label="collision probability")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _add_segment(sub) -> None:
+    p = sub.add_parser(
+        "segment",
+        help="segment a ROS map into collision probabilities with a collision network",
+        description="Pad, run the network at K orientations, rotate back, take the per-cell "
+        "max; unknown cells stay unknown. A map at another resolution than the model's is "
+        "resampled to it and back. Writes OUT.yaml/.png (scale mode), OUT.npy (float32, NaN "
+        "= unknown, indexed like the map's grid) and OUT.heatmap.png.",
+    )
+    p.add_argument("map", help="ROS map yaml")
+    p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
+    p.add_argument("--out", required=True, help="output yaml path")
+    p.add_argument("--orientations", type=int, default=8)
+    p.set_defaults(handler=_cmd_segment)
+
+
+_COMMANDS: list[Callable] = [
+    _add_world,
+    _add_run,
+    _add_tree,
+    _add_collect,
+    _add_train,
+    _add_segment,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -31,7 +31,7 @@ import math
 import os
 import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -67,8 +67,8 @@ class CollectionParams:
     time_cap: float = 20.0  # s of driving without a bump before teleporting again
     start_margin: float = 0.01  # m of clearance around the footprint at teleport poses
     resolution: float = 0.05  # m per map cell
-    exploration: ExplorationParams = ExplorationParams()
-    robot: RobotSpec = RobotSpec()
+    exploration: ExplorationParams = field(default_factory=ExplorationParams)
+    robot: RobotSpec = field(default_factory=RobotSpec)
 
     def __post_init__(self) -> None:
         for key in ("sample_period", "time_cap", "resolution"):

@@ -182,8 +182,10 @@ def _window(window: object, shape: tuple[int, int]) -> _Window:
     pair of slices -> a validated in-bounds, non-empty window."""
     if all(hasattr(window, a) for a in ("row0", "row1", "col0", "col1")):
         vals = (window.row0, window.row1, window.col0, window.col1)  # type: ignore[attr-defined]
-    elif isinstance(window, Sequence) and len(window) == 2 and all(
-        isinstance(s, slice) for s in window
+    elif (
+        isinstance(window, Sequence)
+        and len(window) == 2
+        and all(isinstance(s, slice) for s in window)
     ):
         rs, cs = window
         r = range(shape[0])[rs]
@@ -231,6 +233,23 @@ def _canvas(padded: np.ndarray, n: int, phi: float, win: _Window) -> _Canvas:
     return _Canvas(_gather_framed(padded, xf, yf), ua - u_lo, vb - v_lo)
 
 
+def rotated_canvas(trinary: np.ndarray, n: int, angle: float, window: object = None) -> np.ndarray:
+    """(Hc, Wc) float32: the map rotated for heading ``angle`` (radians, map frame) and
+    padded with UNKNOWN, as the FCN sees it for the cells of ``window`` (whole map by default).
+
+    ``canvas[u, v]`` is the map cell containing ``centre(cell [0, 0]) + u' * forward +
+    v' * left`` (u', v' the lattice coordinates of canvas index u, v); any n x n window of it
+    is an :func:`~navstack.learning.patches.extract_patches` patch. At multiples of 90 degrees
+    it equals ``np.rot90(np.flipud(map), 3 - angle / 90deg)`` padded by n/2 before and
+    n/2 - 1 after on both axes.
+    """
+    t = np.asarray(trinary, dtype=np.float32)
+    if t.ndim != 2:
+        raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
+    win = _window((0, t.shape[0], 0, t.shape[1]) if window is None else window, t.shape)
+    return _canvas(padded_map(t), int(n), float(angle), win).values
+
+
 def _tiles(h: int, w: int, n: int, tile: int, stride: int) -> list[tuple[slice, slice, int, int]]:
     """Tiles of an (h, w) canvas: (input rows, input cols, kept output rows, kept cols)."""
     ho, wo = h - n + 1, w - n + 1
@@ -255,7 +274,7 @@ def _run_canvases(
     stride = int(getattr(model, "output_stride", 1))
     if tile % 4 != 0 or tile < 4:
         raise ValueError(f"tile must be a positive multiple of 4, got {tile}")
-    outs = [np.empty((h - n + 1, w - n + 1), dtype=np.float32) for h, w in (c.shape for c in canvases)]
+    outs = [np.empty((h - n + 1, w - n + 1), dtype=np.float32) for h, w in map(np.shape, canvases)]
     jobs: dict[tuple[int, int], list[tuple[int, slice, slice, int, int]]] = {}
     for ci, cv in enumerate(canvases):
         for rows, cols, kr, kq in _tiles(*cv.shape, n, tile, stride):

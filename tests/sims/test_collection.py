@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import itertools
 import json
 import math
 import shutil
@@ -162,7 +163,7 @@ def test_free_examples_of_one_drive_are_half_a_metre_apart():
             i += 1
     steps = [
         math.dist(ex.poses[a, :2], ex.poses[b, :2])
-        for a, b in zip(fronts, fronts[1:], strict=False)
+        for a, b in itertools.pairwise(fronts)
         if b == a + 2  # consecutive seconds of the same drive
     ]
     assert len(steps) > 10
@@ -289,8 +290,13 @@ def test_resume_redoes_only_unfinished_worlds_and_gives_the_same_bytes(tiny, tmp
     with pytest.raises(KeyboardInterrupt):
         collect("val", out, 301, seed=3, worlds=TINY_WORLDS, params=FAST, progress=False)
     assert not (out / "manifest.json").exists()
-    monkeypatch.setattr(collection, "_run_job", lambda job: (calls.append(job.index), real(job))[1])
     calls.clear()
+
+    def counting(job):
+        calls.append(job.index)
+        return real(job)
+
+    monkeypatch.setattr(collection, "_run_job", counting)
     collect("val", out, 301, seed=3, resume=True, worlds=TINY_WORLDS, params=FAST, progress=False)
     assert calls == [2]
     assert _digests(out) == _digests(tiny)

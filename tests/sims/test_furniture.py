@@ -1,4 +1,4 @@
-"""Furniture catalogue: the types exist, each shows the laser what a real one shows, sizes are real."""
+"""Furniture catalogue: the types exist, show the laser what real ones show, have real sizes."""
 
 from __future__ import annotations
 

@@ -1,0 +1,198 @@
+"""The learned-collision layer: the static map segmented by the collision network.
+
+Cells whose predicted collision probability reaches ``threshold`` become LETHAL, so the
+planner treats a table top it has never seen like the legs it has. With ``graded``, cells
+below the threshold get a proportional cost, so paths also keep away from likely collisions.
+Cells unknown in the map have no opinion (NO_INFORMATION), so unknown stays unknown.
+
+The map is segmented once when it arrives and again when the map or the model changes; a
+changed map is re-segmented only inside the window its changed cells can influence.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from navstack.costmap import (
+    FREE_SPACE,
+    INSCRIBED_INFLATED_OBSTACLE,
+    LETHAL_OBSTACLE,
+    NO_INFORMATION,
+    Bounds,
+    CellWindow,
+    Costmap,
+    Layer,
+    window_to_bounds,
+)
+from navstack.errors import ConfigError
+from navstack.grid import GridInfo, OccupancyGrid
+
+#: The model shipped with navstack (trained on the training split; see its MODEL_CARD.md).
+BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "data" / "models" / "dilated_fcn_lenet_60"
+
+
+@dataclass(frozen=True)
+class LearnedParams:
+    """Parameters of the learned layer (``type: learned``)."""
+
+    #: Checkpoint directory (config.yml + model.pkl); None = the bundled model.
+    model: str | None = None
+    threshold: float = 0.5
+    orientations: int = 8
+    #: Cost proportional to the probability below the threshold (else FREE there).
+    graded: bool = False
+    #: Learn while operating (fine-tune from the experience store in the background).
+    online: bool = False
+    #: Segment under bf16 autocast (faster on AMX CPUs); fp32 otherwise.
+    bf16: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.threshold <= 1.0:
+            raise ConfigError(f"learned.threshold must be in (0, 1], got {self.threshold}")
+        if self.orientations < 1:
+            raise ConfigError(f"learned.orientations must be >= 1, got {self.orientations}")
+
+
+def probability_to_costs(probs: np.ndarray, threshold: float, *, graded: bool) -> np.ndarray:
+    """(rows, cols) uint8 costs from collision probabilities; NaN -> NO_INFORMATION."""
+    costs = np.full(probs.shape, NO_INFORMATION, dtype=np.uint8)
+    known = ~np.isnan(probs)
+    p = np.where(known, probs, 0.0)
+    if graded:
+        graded_cost = np.floor(p / threshold * (INSCRIBED_INFLATED_OBSTACLE - 1)).astype(np.int64)
+        costs[known] = np.clip(graded_cost, 0, INSCRIBED_INFLATED_OBSTACLE - 1)[known]
+    else:
+        costs[known] = FREE_SPACE
+    costs[known & (p >= threshold)] = LETHAL_OBSTACLE
+    return costs
+
+
+class LearnedLayer(Layer):
+    """Segments the static map with a collision network and marks likely collisions."""
+
+    type_name = "learned"
+    Params = LearnedParams
+
+    def __init__(
+        self,
+        params: LearnedParams | None = None,
+        *,
+        name: str | None = None,
+        combination: str | None = None,
+        enabled: bool = True,
+        model=None,
+    ) -> None:
+        super().__init__(params, name=name, combination=combination, enabled=enabled)
+        self._lock = threading.Lock()
+        self._model = model
+        self._model_resolution = 0.05
+        self._grid: OccupancyGrid | None = None
+        self._trinary: np.ndarray | None = None
+        self.probabilities: np.ndarray | None = None
+        self._costs: np.ndarray | None = None
+        self.segmentations = 0
+
+    # -- model -------------------------------------------------------------------------------
+    @property
+    def model(self):
+        """The network in use, loaded from ``params.model`` (or the bundled one) on first use."""
+        if self._model is None:
+            from navstack.learning.checkpoint import load_checkpoint
+
+            path = Path(self.params.model) if self.params.model else BUNDLED_MODEL
+            self._model, cfg = load_checkpoint(path)
+            self._model_resolution = float(getattr(cfg, "resolution", 0.05) or 0.05)
+        return self._model
+
+    def set_model(self, model, *, resolution: float | None = None) -> None:
+        """Swap in a new network (atomically: between two updates) and re-segment the map."""
+        with self._lock:
+            self._model = model
+            if resolution is not None:
+                self._model_resolution = float(resolution)
+            if self._grid is not None:
+                self._segment_all()
+
+    # -- map ---------------------------------------------------------------------------------
+    def on_occupancy(self, grid: OccupancyGrid) -> None:
+        with self._lock:
+            old, self._grid = self._trinary, grid
+            new = grid.trinary()
+            if (
+                old is None
+                or old.shape != new.shape
+                or self.probabilities is None
+                or self._model_resolution_differs(grid.info)
+            ):
+                self._segment_all()
+                return
+            changed = np.argwhere(old != new)
+            if len(changed) == 0:
+                return
+            self._segment_changed(new, changed)
+
+    def _model_resolution_differs(self, info: GridInfo) -> bool:
+        return abs(info.resolution - self._model_resolution) > 1e-9
+
+    def _segment_all(self) -> None:
+        from navstack.learning.segmentation import segment_map
+
+        grid = self._grid
+        seg = segment_map(
+            grid,
+            self.model,
+            self._model_resolution,
+            orientations=self.params.orientations,
+            dtype="bf16" if self.params.bf16 else "float32",
+        )
+        self._trinary = grid.trinary()
+        self._set_probabilities(seg.data, None)
+
+    def _segment_changed(self, trinary: np.ndarray, changed: np.ndarray) -> None:
+        """Re-segment only the cells the changed ones can influence (the receptive field)."""
+        from navstack.learning.segmentation import influence_radius, segment_window
+
+        n = int(self.model.input_size)
+        r = influence_radius(n, self.params.orientations)
+        rows, cols = trinary.shape
+        win = CellWindow(
+            max(int(changed[:, 0].min()) - r, 0),
+            min(int(changed[:, 0].max()) + r + 1, rows),
+            max(int(changed[:, 1].min()) - r, 0),
+            min(int(changed[:, 1].max()) + r + 1, cols),
+        )
+        part = segment_window(
+            self.model,
+            trinary,
+            (win.row0, win.row1, win.col0, win.col1),
+            orientations=self.params.orientations,
+            dtype="bf16" if self.params.bf16 else "float32",
+        )
+        probs = self.probabilities.copy()
+        probs[win.slices] = part
+        self._trinary = trinary
+        self._set_probabilities(probs, win)
+
+    def _set_probabilities(self, probs: np.ndarray, win: CellWindow | None) -> None:
+        self.probabilities = probs.astype(np.float32)
+        self._costs = probability_to_costs(
+            self.probabilities, self.params.threshold, graded=self.params.graded
+        )
+        self.segmentations += 1
+        info = self._grid.info
+        self.touch(Bounds.of_info(info) if win is None else window_to_bounds(info, win))
+
+    # -- costmap hooks -------------------------------------------------------------------------
+    @property
+    def costs(self) -> np.ndarray | None:
+        return self._costs
+
+    def update_costs(self, master: Costmap, bounds: Bounds) -> None:
+        with self._lock:
+            if self._costs is None or self._costs.shape != master.costs.shape:
+                return
+            self.combine_into(master, bounds, self._costs)

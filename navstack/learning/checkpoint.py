@@ -1,0 +1,312 @@
+"""Model checkpoints: a directory with ``config.yml`` and ``model.pkl`` (the paper's layout).
+
+``config.yml`` holds ``input_size`` (n), ``model_type`` and optionally ``resolution`` (metres
+per cell of the maps the model was trained on, default 0.05), plus any training keys, which
+are kept as they are. ``model.pkl`` is a torch state dict saved with ``torch.save`` and is
+read with ``torch.load(weights_only=True)``: no code in a checkpoint ever runs. The paper's
+published checkpoint (``input_size``, ``model_type``, training keys, no ``resolution``; a
+state dict of exactly conv1..fc3) loads unchanged; ``model_type`` spellings are resolved by
+:func:`~navstack.learning.models.canonical_model_type`. Every problem is a CheckpointError
+naming the file and, for tensors, the tensor.
+"""
+
+from __future__ import annotations
+
+import difflib
+import io
+import math
+import os
+import pickle
+import re
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+
+from navstack.errors import CheckpointError, ConfigError
+from navstack.learning.models import (
+    MODEL_TYPES,
+    CollisionNet,
+    build_model,
+    canonical_model_type,
+    check_input_size,
+    expected_shapes,
+)
+
+CONFIG_FILE = "config.yml"
+WEIGHTS_FILE = "model.pkl"
+DEFAULT_RESOLUTION = 0.05
+
+_REQUIRED = ("input_size", "model_type")
+_KNOWN = (*_REQUIRED, "resolution")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """What ``config.yml`` says about the network.
+
+    input_size: receptive field n in cells; model_type: canonical name (models.MODEL_TYPES);
+    resolution: metres per cell the model expects; extra: every other key of config.yml
+    (training settings, metrics), kept verbatim.
+    """
+
+    input_size: int
+    model_type: str
+    resolution: float = DEFAULT_RESOLUTION
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "input_size", check_input_size(self.input_size))
+        object.__setattr__(self, "model_type", canonical_model_type(self.model_type))
+        r = self.resolution
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r <= 0:
+            raise ConfigError(f"resolution must be a positive number of metres, got {r!r}")
+        object.__setattr__(self, "resolution", float(r))
+        object.__setattr__(self, "extra", dict(self.extra))
+
+    @classmethod
+    def of_model(
+        cls, model: CollisionNet, *, resolution: float = DEFAULT_RESOLUTION, **extra: Any
+    ) -> ModelConfig:
+        """The config describing ``model``."""
+        return cls(model.input_size, model.model_type, resolution, extra)
+
+    def to_yaml_dict(self) -> dict[str, Any]:
+        """The content of config.yml (known keys first, then ``extra`` as plain YAML data)."""
+        doc: dict[str, Any] = {
+            "input_size": self.input_size,
+            "model_type": self.model_type,
+            "resolution": self.resolution,
+        }
+        for k, v in self.extra.items():
+            if k not in doc:
+                doc[str(k)] = _plain(v)
+        return doc
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with tuples as lists, numpy scalars/arrays and paths as YAML-safe data."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        return _plain(value.tolist())  # numpy scalars and arrays, tensors
+    return value
+
+
+def _err(path: Path, what: str) -> CheckpointError:
+    return CheckpointError(f"{path}: {what}")
+
+
+def _read_config(path: Path) -> ModelConfig:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        raise _err(path, f"cannot read ({e.strerror or e})") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise _err(path, f"not valid YAML ({str(e).splitlines()[0]})") from None
+    if not isinstance(doc, Mapping):
+        keys = ", ".join(_REQUIRED)
+        raise _err(path, f"expected a mapping with {keys}, got {type(doc).__name__}")
+    for key in _REQUIRED:
+        if key not in doc:
+            close = difflib.get_close_matches(key, [str(k) for k in doc], n=1)
+            hint = f" (did you mean {key}, not {close[0]}?)" if close else ""
+            raise _err(path, f"'{key}': missing key{hint}")
+    extra = {str(k): v for k, v in doc.items() if k not in _KNOWN}
+    resolution = doc.get("resolution", DEFAULT_RESOLUTION)
+    if resolution is None:
+        resolution = DEFAULT_RESOLUTION
+    try:
+        check_input_size(doc["input_size"])
+    except ConfigError as e:
+        raise _err(path, f"'input_size': {e}") from None
+    try:
+        canonical_model_type(doc["model_type"])
+    except ConfigError as e:
+        raise _err(path, f"'model_type': {str(e).removeprefix('model_type: ')}") from None
+    try:
+        return ModelConfig(doc["input_size"], doc["model_type"], resolution, extra)
+    except ConfigError as e:
+        raise _err(path, f"'resolution': {e}") from None
+
+
+def _load_state(path: Path) -> dict[str, torch.Tensor]:
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        msg = str(e)
+        if "Weights only load failed" in msg or "weights_only" in msg:
+            glob = re.search(r"GLOBAL (\S+)", msg)
+            why = re.search(r"WeightsUnpickler error:\s*(.*?)\s*(?:\n\n|$)", msg, re.S)
+            if glob:
+                detail = f"; it needs {glob.group(1)}"
+            elif why and why.group(1):
+                detail = f"; {why.group(1).splitlines()[0]}"
+            else:
+                detail = ""
+            raise _err(
+                path,
+                "is not a weights-only state dict: torch.load(weights_only=True) refused it"
+                f"{detail} (save with torch.save(model.state_dict(), path))",
+            ) from None
+        first = msg.splitlines()[0] if msg else repr(e)
+        raise _err(path, f"corrupt or not a torch file ({first})") from None
+    except (RuntimeError, EOFError, ValueError, zipfile.BadZipFile, OSError, KeyError) as e:
+        text = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise _err(path, f"corrupt or not a torch file ({text})") from None
+    # tolerate the common wrappers {'state_dict': ...} and DataParallel's 'module.' prefix
+    if isinstance(obj, Mapping) and not any(isinstance(v, torch.Tensor) for v in obj.values()):
+        for key in ("state_dict", "model_state_dict", "model"):
+            if isinstance(obj.get(key), Mapping):
+                obj = obj[key]
+                break
+    if not isinstance(obj, Mapping):
+        raise _err(path, f"expected a state dict (name -> tensor), got {type(obj).__name__}")
+    state: dict[str, torch.Tensor] = {}
+    for k, v in obj.items():
+        if not isinstance(k, str) or not isinstance(v, torch.Tensor):
+            raise _err(path, f"entry {k!r}: expected a tensor, got {type(v).__name__}")
+        state[k.removeprefix("module.")] = v
+    return state
+
+
+def _check_state(path: Path, state: Mapping[str, torch.Tensor], config: ModelConfig) -> None:
+    want = expected_shapes(config.model_type, config.input_size)
+    what = f"{config.model_type} with input_size {config.input_size}"
+    for name in want:
+        if name not in state:
+            found = ", ".join(state) or "none"
+            raise _err(path, f"tensor '{name}' missing (expected by {what}; found {found})")
+    for name in state:
+        if name not in want:
+            close = difflib.get_close_matches(name, list(want), n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise _err(path, f"unexpected tensor '{name}'{hint}; {what} has {', '.join(want)}")
+    for name, shape in want.items():
+        got = tuple(state[name].shape)
+        if got != shape:
+            other = _matching_type(state, config)
+            hint = f"; the tensors fit model_type '{other}'" if other else ""
+            raise _err(
+                path,
+                f"tensor '{name}' has shape {list(got)}, expected {list(shape)} for {what}{hint}",
+            )
+        t = state[name]
+        if not t.is_floating_point():
+            raise _err(path, f"tensor '{name}' has dtype {t.dtype}, expected floating point")
+        if not bool(torch.isfinite(t).all()):
+            raise _err(path, f"tensor '{name}' holds NaN or infinite values")
+
+
+def _matching_type(state: Mapping[str, torch.Tensor], config: ModelConfig) -> str | None:
+    shapes = {k: tuple(v.shape) for k, v in state.items()}
+    for mt in MODEL_TYPES:
+        if mt != config.model_type and expected_shapes(mt, config.input_size) == shapes:
+            return mt
+    return None
+
+
+def load_checkpoint(
+    directory: str | os.PathLike[str], *, device: str | torch.device = "cpu"
+) -> tuple[CollisionNet, ModelConfig]:
+    """(model in eval mode on ``device``, its config) of a checkpoint directory."""
+    root = Path(directory)
+    if not root.is_dir():
+        what = "is not a directory" if root.exists() else "does not exist"
+        raise CheckpointError(
+            f"{root}: checkpoint directory {what} (expected {CONFIG_FILE} and {WEIGHTS_FILE})"
+        )
+    cfg_path = root / CONFIG_FILE
+    if not cfg_path.is_file() and (root / "config.yaml").is_file():
+        cfg_path = root / "config.yaml"
+    if not cfg_path.is_file():
+        raise _err(cfg_path, "missing (a checkpoint needs it, with input_size and model_type)")
+    config = _read_config(cfg_path)
+    w_path = root / WEIGHTS_FILE
+    if not w_path.is_file():
+        raise _err(w_path, "missing (a checkpoint needs model.pkl, a torch state dict)")
+    state = _load_state(w_path)
+    _check_state(w_path, state, config)
+    model = build_model(config.model_type, config.input_size)
+    model.load_state_dict(state, strict=True)
+    model.to(device)
+    model.eval()
+    return model, config
+
+
+def _atomic_bytes(path: Path, payload: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(payload)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_checkpoint(
+    directory: str | os.PathLike[str],
+    model: CollisionNet,
+    config: ModelConfig | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write ``model`` (state dict) and ``config`` (+ ``extra`` keys) as a checkpoint directory.
+
+    A new directory is built beside the target and renamed into place, so it appears whole
+    or not at all; into an existing directory each file is replaced atomically (model.pkl
+    first, then config.yml), other files there are kept. Returns the directory.
+    """
+    root = Path(directory)
+    if config is None:
+        config = ModelConfig.of_model(model)
+    if (config.model_type, config.input_size) != (model.model_type, model.input_size):
+        raise CheckpointError(
+            f"{root}: config says {config.model_type} with input_size {config.input_size}, "
+            f"the model is {model.model_type} with input_size {model.input_size}"
+        )
+    doc = config.to_yaml_dict()
+    for k, v in (extra or {}).items():
+        if k in _KNOWN:
+            raise CheckpointError(f"{root}: extra key '{k}' would override the model config")
+        doc[str(k)] = _plain(v)
+    try:
+        cfg_bytes = yaml.safe_dump(doc, sort_keys=False).encode("utf-8")
+    except yaml.YAMLError as e:
+        raise CheckpointError(
+            f"{root / CONFIG_FILE}: extra values must be plain YAML data ({e})"
+        ) from None
+    buf = io.BytesIO()
+    torch.save({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, buf)
+    weights = buf.getvalue()
+
+    if root.is_dir():
+        _atomic_bytes(root / WEIGHTS_FILE, weights)
+        _atomic_bytes(root / CONFIG_FILE, cfg_bytes)
+        return root
+    if root.exists():
+        raise CheckpointError(f"{root}: exists and is not a directory")
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", suffix=".tmp", dir=root.parent))
+    try:
+        (tmp / WEIGHTS_FILE).write_bytes(weights)
+        (tmp / CONFIG_FILE).write_bytes(cfg_bytes)
+        os.rename(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return root

@@ -1,0 +1,210 @@
+"""Training the collision classifier on bump examples, the paper's way (section IV-B).
+
+Weighted cross-entropy (collision weight 2), plain SGD, learning rate 0.025 halved after each
+epoch, 10 epochs, mini-batches of 32, nothing augmented. The network is trained on patches
+(one output per patch) and, being fully convolutional, segments whole maps afterwards.
+bf16 autocast on the CPU is optional: several times faster on AMX machines; the weights stay
+fp32 and the accuracy is checked on the validation set like any other run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from navstack.errors import ConfigError
+from navstack.learning.dataset import CollisionDataset
+from navstack.learning.models import build_model
+
+
+@dataclass(frozen=True)
+class TrainParams:
+    """Training settings; defaults are the paper's."""
+
+    input_size: int = 60
+    model_type: str = "dilated_fcn_lenet"
+    epochs: int = 10
+    batch_size: int = 32
+    lr: float = 0.025
+    lr_decay: float = 0.5
+    collision_weight: float = 2.0
+    momentum: float = 0.0
+    seed: int = 0
+    bf16: bool = True
+    threads: int = 0
+
+    def __post_init__(self) -> None:
+        for key in ("epochs", "batch_size"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
+        if not self.lr > 0 or not 0 < self.lr_decay <= 1:
+            raise ConfigError("train.lr must be > 0 and train.lr_decay in (0, 1]")
+
+
+def _codes(ds: CollisionDataset, n: int, chunk: int = 8192) -> np.ndarray:
+    """(N, n, n) uint8 trinary codes (0 free, 1 unknown, 2 occupied): a quarter of float32."""
+    out = np.empty((len(ds), n, n), dtype=np.uint8)
+    for i in range(0, len(ds), chunk):
+        idx = np.arange(i, min(i + chunk, len(ds)))
+        out[idx] = np.rint(ds.patches(n, idx) * 2.0).astype(np.uint8)
+    return out
+
+
+def _batch(codes: np.ndarray, idx: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(codes[idx].astype(np.float32) * 0.5).unsqueeze(1)
+
+
+def predict_patches(
+    model: torch.nn.Module, codes: np.ndarray, *, bf16: bool = False, batch: int = 1024
+) -> np.ndarray:
+    """(N,) collision probabilities of the patch classifier on uint8-coded patches."""
+    model.eval()
+    out = np.empty(len(codes), dtype=np.float32)
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        for i in range(0, len(codes), batch):
+            idx = np.arange(i, min(i + batch, len(codes)))
+            logits = model(_batch(codes, idx)).float().reshape(len(idx), 2)
+            out[idx] = torch.softmax(logits, dim=1)[:, 1].numpy()
+    return out
+
+
+def train(
+    train_set: CollisionDataset,
+    *,
+    params: TrainParams = TrainParams(),
+    val_set: CollisionDataset | None = None,
+    progress: bool = True,
+    log=print,
+) -> tuple[torch.nn.Module, list[dict]]:
+    """Train a fresh network; returns it and one log record per epoch (loss, validation AP)."""
+    from tqdm import tqdm
+
+    if params.threads:
+        torch.set_num_threads(params.threads)
+    torch.manual_seed(params.seed)
+    rng = np.random.default_rng(params.seed)
+    n = params.input_size
+    model = build_model(params.model_type, n)
+    opt = torch.optim.SGD(model.parameters(), lr=params.lr, momentum=params.momentum)
+    weight = torch.tensor([1.0, params.collision_weight])
+    codes = _codes(train_set, n)
+    labels = torch.from_numpy(train_set.labels.astype(np.int64))
+    val_codes = _codes(val_set, n) if val_set is not None and len(val_set) else None
+    history: list[dict] = []
+    for epoch in range(params.epochs):
+        lr = params.lr * params.lr_decay**epoch
+        for g in opt.param_groups:
+            g["lr"] = lr
+        model.train()
+        order = rng.permutation(len(codes))
+        total, seen, t0 = 0.0, 0, time.perf_counter()
+        batches = range(0, len(order), params.batch_size)
+        bar = tqdm(
+            batches,
+            desc=f"epoch {epoch + 1}/{params.epochs}",
+            disable=not progress,
+            unit="batch",
+            leave=False,
+        )
+        for i in bar:
+            idx = order[i : i + params.batch_size]
+            x = _batch(codes, idx)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=params.bf16):
+                logits = model(x)
+            logits = logits.float().reshape(len(idx), 2)
+            loss = F.cross_entropy(logits, labels[idx], weight=weight)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+            seen += len(idx)
+        rec = {
+            "epoch": epoch + 1,
+            "lr": lr,
+            "train_loss": total / max(seen, 1),
+            "patches_per_s": seen / max(time.perf_counter() - t0, 1e-9),
+        }
+        if val_codes is not None:
+            from navstack.learning.metrics import average_precision, precision_recall_at
+
+            scores = predict_patches(model, val_codes, bf16=params.bf16)
+            vl = val_set.labels
+            rec["val_ap"] = average_precision(vl, scores)
+            prec, rec_ = precision_recall_at(vl, scores, 0.5)
+            rec["val_precision"], rec["val_recall"] = prec, rec_
+            p = np.clip(scores, 1e-7, 1 - 1e-7)
+            w = np.where(vl == 1, params.collision_weight, 1.0)
+            ce = -(vl * np.log(p) + (1 - vl) * np.log(1 - p))
+            rec["val_loss"] = float(np.sum(w * ce) / np.sum(w))
+        history.append(rec)
+        log(
+            f"epoch {epoch + 1}: loss {rec['train_loss']:.4f}"
+            + (f", val AP {rec['val_ap']:.4f}" if "val_ap" in rec else "")
+            + f" ({rec['patches_per_s']:.0f} patches/s)"
+        )
+        if not math.isfinite(rec["train_loss"]):
+            raise RuntimeError("training diverged (loss is not finite)")
+    return model, history
+
+
+def plot_history(history: list[dict], path: str | Path) -> None:
+    """Loss and validation AP per epoch, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = [h["epoch"] for h in history]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    a.plot(ep, [h["train_loss"] for h in history], "o-", label="train")
+    if "val_loss" in history[0]:
+        a.plot(ep, [h["val_loss"] for h in history], "o-", label="validation")
+    a.set_xlabel("epoch")
+    a.set_ylabel("weighted cross-entropy")
+    a.legend()
+    if "val_ap" in history[0]:
+        b.plot(ep, [h["val_ap"] for h in history], "o-", color="#2ca02c")
+        b.set_ylabel("validation AP")
+    b.set_xlabel("epoch")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def train_to_directory(
+    train_set: CollisionDataset,
+    out: str | Path,
+    *,
+    params: TrainParams = TrainParams(),
+    val_set: CollisionDataset | None = None,
+    resolution: float = 0.05,
+    progress: bool = True,
+    extra: dict | None = None,
+) -> Path:
+    """Train and write a checkpoint directory: config.yml, model.pkl, train_log.json, curves."""
+    from navstack.learning.checkpoint import ModelConfig, save_checkpoint
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    model, history = train(train_set, params=params, val_set=val_set, progress=progress)
+    keys = {
+        **{
+            f"train_{k}": v
+            for k, v in asdict(params).items()
+            if k not in ("input_size", "model_type")
+        },
+        "train_examples": len(train_set),
+        "train_positives": int(train_set.labels.sum()),
+        **(extra or {}),
+    }
+    save_checkpoint(out, model, ModelConfig.of_model(model, resolution=resolution, **keys))
+    (out / "train_log.json").write_text(json.dumps(history, indent=1) + "\n")
+    plot_history(history, out / "training_curves.png")
+    return out

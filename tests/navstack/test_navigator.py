@@ -1,0 +1,228 @@
+"""The navigator in a kinematic unicycle loop on small synthetic maps (no simulator)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navstack.config import StackConfig, load_config
+from navstack.costmap import LETHAL_OBSTACLE
+from navstack.errors import NavstackError
+from navstack.experience import CollisionExample, ExperienceStore, read_examples
+from navstack.grid import GridInfo, OccupancyGrid
+from navstack.navigator import Bump, Navigator, Observation
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+DT = 0.1
+RADIUS = 0.275
+START = (0.8, 1.5, 0.0)
+GOAL = (4.2, 1.5)
+
+
+def room(enclose: tuple[float, float] | None = None) -> OccupancyGrid:
+    """A 5 x 3 m walled room at 0.05 m; optionally a closed 1 m box of walls around a point."""
+    info = GridInfo(resolution=0.05, width=100, height=60)
+    data = np.zeros(info.shape, dtype=np.float32)
+    data[:2, :] = data[-2:, :] = data[:, :2] = data[:, -2:] = 1.0
+    if enclose is not None:
+        r, c = info.world_to_cell(np.array([enclose]))[0]
+        k = 10
+        data[r - k : r + k + 1, [c - k, c + k]] = 1.0
+        data[[r - k, r + k], c - k : c + k + 1] = 1.0
+    return OccupancyGrid(info=info, data=data)
+
+
+def drive(
+    nav: Navigator,
+    goal: tuple[float, float],
+    *,
+    pose: tuple[float, float, float] = START,
+    time_limit: float = 40.0,
+    bump_at: float | None = None,
+) -> list[tuple[float, tuple[float, float, float], float, float]]:
+    """Close the loop with a perfect unicycle; a bump straight ahead at ``bump_at`` seconds.
+
+    Returns (time, pose, v, omega) per control cycle, the command being the one sent then.
+    """
+    nav.set_goal(goal)
+    v = w = 0.0
+    t = 0.0
+    log = []
+    while t < time_limit:
+        bumps: tuple[Bump, ...] = ()
+        if bump_at is not None and abs(t - bump_at) < 1e-6:
+            h = (math.cos(pose[2]), math.sin(pose[2]))
+            point = (pose[0] + RADIUS * h[0], pose[1] + RADIUS * h[1])
+            bumps = (Bump(time=t, point=point, direction=h),)
+        cmd = nav.step(Observation(time=t, pose=pose, velocity=(v, w), bumps=bumps))
+        log.append((t, pose, cmd.v, cmd.omega))
+        if nav.state.status != "running":
+            break
+        v, w = cmd.v, cmd.omega
+        x, y, th = pose
+        th = th + w * DT
+        pose = (x + v * math.cos(th) * DT, y + v * math.sin(th) * DT, math.remainder(th, math.tau))
+        t = round(t + DT, 6)
+    return log
+
+
+@pytest.fixture(scope="module")
+def bumper_config() -> StackConfig:
+    return load_config(CONFIGS / "bumper.yaml")
+
+
+@pytest.fixture(scope="module")
+def bumped(bumper_config, tmp_path_factory):
+    """One run with the bumper config in which the robot feels a bump ahead at t = 3 s."""
+    store_path = tmp_path_factory.mktemp("exp") / "experience.jsonl"
+    store = ExperienceStore(store_path)
+    nav = Navigator(config=bumper_config, occupancy=room(), experience=store, world_name="room")
+    log = drive(nav, GOAL, bump_at=3.0)
+    return nav, log, store
+
+
+def test_the_navigator_reaches_a_goal_in_an_empty_room():
+    nav = Navigator(config=StackConfig(), occupancy=room())
+    log = drive(nav, GOAL)
+    assert nav.state.status == "succeeded"
+    assert nav.state.reason == "goal_reached"
+    x, y, _ = log[-1][1]
+    assert math.hypot(x - GOAL[0], y - GOAL[1]) <= StackConfig().controller.xy_goal_tolerance
+    assert nav.state.collisions == 0
+
+
+def test_a_bump_stops_forward_motion_at_once(bumped):
+    _, log, _ = bumped
+    i = next(k for k, entry in enumerate(log) if entry[0] >= 3.0)
+    assert log[i - 1][2] > 0.2  # it was driving forward
+    assert all(v <= 1e-9 for _, _, v, _ in log[i : i + 20])
+
+
+def test_after_a_bump_the_robot_backs_up_about_the_backup_distance(bumped, bumper_config):
+    nav, log, _ = bumped
+    times = [t for t, *_ in log]
+    i = times.index(3.0)
+    replan = next(t for t, name in nav.state.fired if name == "Replan")
+    j = times.index(replan)
+    backed = sum(v * DT for _, _, v, _ in log[i:j])
+    assert backed == pytest.approx(-bumper_config.behavior.backup_distance, abs=0.03)
+    # the integrated poses agree: the robot is that far behind where it was hit
+    (x0, y0, _), (x1, y1, _) = log[i][1], log[j][1]
+    assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(0.3, abs=0.03)
+
+
+def test_the_bump_reaction_fires_stop_record_mark_backup_replan_in_order(bumped):
+    nav, _, _ = bumped
+    names = [name for _, name in nav.state.fired]
+    k = names.index("BumpDetected")
+    assert names[k : k + 6] == [
+        "BumpDetected",
+        "Stop",
+        "RecordCollision",
+        "MarkBumper",
+        "BackUp",
+        "Replan",
+    ]
+
+
+def test_a_bump_is_recorded_as_a_collision_example_in_the_experience_store(bumped):
+    nav, log, store = bumped
+    assert nav.state.collisions == 1
+    assert len(store) == 1
+    ex = store.examples[0]
+    assert ex.time == pytest.approx(3.0)
+    assert ex.world == "room"
+    assert ex.label == 1
+    bump_pose = next(p for t, p, *_ in log if t == 3.0)
+    assert ex.pose == pytest.approx(bump_pose)
+    assert read_examples(store.path) == [ex]
+
+
+def test_a_bump_marks_the_bumper_layer_lethal_at_the_impact_point(bumped):
+    nav, _, store = bumped
+    point = store.examples[0].point
+    (layer,) = nav.bumper_layers
+    assert layer.points == pytest.approx(np.array([point]))
+    assert nav.costmap.master.cost_at(np.array([point]))[0] == LETHAL_OBSTACLE
+
+
+def test_after_the_bump_reaction_the_run_still_reaches_the_goal(bumped):
+    nav, _, _ = bumped
+    assert nav.state.status == "succeeded"
+    assert nav.state.plans >= 2
+
+
+@pytest.fixture(scope="module")
+def enclosed():
+    """A run to a goal inside a closed box of walls."""
+    goal = (4.0, 1.5)
+    nav = Navigator(config=StackConfig(), occupancy=room(enclose=goal))
+    return nav, drive(nav, goal, time_limit=60.0)
+
+
+def test_a_goal_enclosed_by_walls_ends_as_failed_with_a_reason(enclosed):
+    nav, _ = enclosed
+    assert nav.state.status == "failed"
+    assert nav.state.reason == "recoveries_exhausted"
+    assert nav.state.recoveries == nav.params.max_recoveries
+    names = {name for _, name in nav.state.fired}
+    assert {"CountRecovery", "ClearObstacleLayer", "Spin", "Wait"} <= names
+
+
+def test_a_finished_navigator_commands_zero_velocity(enclosed):
+    nav, log = enclosed
+    t, pose, *_ = log[-1]
+    cmd = nav.step(Observation(time=t + DT, pose=pose, velocity=(0.0, 0.0)))
+    assert (cmd.v, cmd.omega) == (0.0, 0.0)
+    assert nav.state.status == "failed"
+
+
+# -- experience store ------------------------------------------------------------------------
+
+
+def _example(k: int) -> CollisionExample:
+    return CollisionExample(
+        time=float(k), pose=(k, 1.0, 0.5), point=(k + 0.2, 1.1), direction=(1.0, 0.0)
+    )
+
+
+def test_each_example_is_on_disk_while_the_store_is_still_open(tmp_path):
+    path = tmp_path / "exp.jsonl"
+    store = ExperienceStore(path)
+    for k in range(3):
+        store.add(_example(k))
+        assert read_examples(path) == [_example(i) for i in range(k + 1)]
+
+
+def test_a_store_reopened_on_its_file_holds_the_earlier_examples(tmp_path):
+    path = tmp_path / "exp.jsonl"
+    store = ExperienceStore(path)
+    store.add(_example(0))
+    store.add(_example(1))
+    again = ExperienceStore(path)
+    assert again.examples == [_example(0), _example(1)]
+
+
+def test_a_torn_last_line_is_skipped(tmp_path):
+    path = tmp_path / "exp.jsonl"
+    store = ExperienceStore(path)
+    store.add(_example(0))
+    store.add(_example(1))
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(json.dumps({"time": 2.0, "pose": [2.0, 1.0, 0.5]})[:25])  # crash mid-write
+    assert read_examples(path) == [_example(0), _example(1)]
+
+
+def test_a_corrupt_middle_line_raises_navstack_error_naming_the_file(tmp_path):
+    path = tmp_path / "exp.jsonl"
+    store = ExperienceStore(path)
+    store.add(_example(0))
+    with open(path, "a", encoding="utf-8") as f:
+        f.write("{not json\n")
+    store.add(_example(1))
+    with pytest.raises(NavstackError, match=r"exp\.jsonl: line 2"):
+        read_examples(path)
