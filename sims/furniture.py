@@ -59,7 +59,7 @@ def table(rng: np.random.Generator) -> Built:
     """Four-legged table: four thin legs seen by the laser, a top at 0.72 m it never sees."""
     w, d, h = _u(rng, 1.2, 1.8), _u(rng, 0.7, 0.9), _u(rng, 0.72, 0.76)
     r = _u(rng, 0.02, 0.03)
-    parts = _legs(w, d, 0.04, r, h - 0.03) + [box("top", 0, 0, w, d, h - 0.03, h)]
+    parts = [*_legs(w, d, 0.04, r, h - 0.03), box("top", 0, 0, w, d, h - 0.03, h)]
     return Built(parts, w, d, {"width": w, "depth": d, "height": h, "leg_radius": r})
 
 
@@ -69,7 +69,7 @@ def dining_table(rng: np.random.Generator) -> Built:
     d = w * _u(rng, 0.9, 1.1)
     h = _u(rng, 0.72, 0.76)
     r = _u(rng, 0.02, 0.03)
-    parts = _legs(w, d, 0.04, r, h - 0.03) + [box("top", 0, 0, w, d, h - 0.03, h)]
+    parts = [*_legs(w, d, 0.04, r, h - 0.03), box("top", 0, 0, w, d, h - 0.03, h)]
     return Built(parts, w, d, {"width": w, "depth": d, "height": h, "leg_radius": r})
 
 
@@ -90,7 +90,8 @@ def chair(rng: np.random.Generator) -> Built:
     s = _u(rng, 0.42, 0.5)
     hs = _u(rng, 0.43, 0.48)
     r = _u(rng, 0.012, 0.018)
-    parts = _legs(s, s, 0.02, r, hs - 0.04) + [
+    parts = [
+        *_legs(s, s, 0.02, r, hs - 0.04),
         box("seat", 0, 0, s, s, hs - 0.04, hs),
         box("back", 0, -s / 2 + 0.02, s, 0.04, hs, hs + _u(rng, 0.35, 0.45)),
     ]
@@ -137,7 +138,7 @@ def coffee_table(rng: np.random.Generator) -> Built:
     w, d = _u(rng, 0.9, 1.2), _u(rng, 0.5, 0.7)
     h = _u(rng, 0.36, 0.45)
     r = _u(rng, 0.02, 0.03)
-    parts = _legs(w, d, 0.03, r, h - 0.04) + [box("top", 0, 0, w, d, h - 0.04, h)]
+    parts = [*_legs(w, d, 0.03, r, h - 0.04), box("top", 0, 0, w, d, h - 0.04, h)]
     return Built(parts, w, d, {"width": w, "depth": d, "height": h})
 
 
@@ -280,7 +281,7 @@ def sideboard(rng: np.random.Generator) -> Built:
     """TV stand or sideboard on short legs: the body (0.15-0.6 m) is what the laser sees."""
     w, d = _u(rng, 1.0, 1.8), _u(rng, 0.4, 0.5)
     r = 0.02
-    parts = _legs(w, d, 0.03, r, 0.15) + [box("body", 0, 0, w, d, 0.15, 0.6)]
+    parts = [*_legs(w, d, 0.03, r, 0.15), box("body", 0, 0, w, d, 0.15, 0.6)]
     return Built(parts, w, d, {"width": w, "depth": d})
 
 

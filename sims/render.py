@@ -84,7 +84,7 @@ def render_world(
         interpolation="nearest",
     )
     axes[1].set_title("occupancy map (2D laser)")
-    gt = np.full(info.shape + (3,), 0.8, dtype=np.float32)
+    gt = np.full((*info.shape, 3), 0.8, dtype=np.float32)
     gt[labels == FREE] = 1.0
     gt[labels == COLLISION] = 0.0
     miss = missed_cells(labels, occupancy)

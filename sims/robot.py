@@ -18,7 +18,7 @@ class LaserSpec:
 
     @property
     def num_beams(self) -> int:
-        return int(round(self.fov / self.angle_step)) + 1
+        return round(self.fov / self.angle_step) + 1
 
 
 @dataclass(frozen=True)

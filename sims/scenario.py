@@ -363,10 +363,7 @@ def run_scenario(
     from tqdm import tqdm
 
     if config is None:
-        if spec.config is None:
-            config = StackConfig()
-        else:
-            config = load_config(base / spec.config)
+        config = StackConfig() if spec.config is None else load_config(base / spec.config)
     runs = spec.runs if runs is None else runs
     seed = spec.seed if seed is None else seed
     robot = spec.robot

@@ -65,6 +65,7 @@ def gather_cells(padded: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray
 def _gather_framed(padded: np.ndarray, xf: np.ndarray, yf: np.ndarray) -> np.ndarray:
     """:func:`gather_cells` for coordinates already shifted by +1 into the frame."""
     rows, cols = padded.shape
+    xf, yf = np.broadcast_arrays(xf, yf)
     # Truncation equals floor wherever the result is >= 0, and everything that truncates
     # below 0 is clipped onto the UNKNOWN frame anyway.
     r = yf.astype(np.int32)

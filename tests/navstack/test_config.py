@@ -117,7 +117,7 @@ def test_an_unknown_layer_type_lists_the_known_types(tmp_path):
         load_config(path)
     msg = str(err.value)
     assert msg.startswith(f"{path}: costmap.plugins[0].type: unknown layer type 'lerned'")
-    assert "bumper, inflation, obstacle, static" in msg
+    assert "bumper, inflation, learned, obstacle, static" in msg
 
 
 def test_a_plugin_without_type_is_refused():

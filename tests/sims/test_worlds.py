@@ -50,6 +50,12 @@ def world(request, all_worlds: dict[str, World]) -> World:
     return all_worlds[request.param]
 
 
+@pytest.fixture(params=[n for n in _world_names() if n != "fig1_office"])
+def generated_world(request, all_worlds: dict[str, World]) -> World:
+    """The procedural split worlds (the Fig. 1 office is one open room, hand-placed)."""
+    return all_worlds[request.param]
+
+
 def _collidable(p: Part) -> bool:
     return p.robot_collidable(ROBOT.body_z_min, ROBOT.body_z_max)
 
@@ -186,16 +192,20 @@ def test_free_point_is_reachable_and_clear_of_obstacles(world: World) -> None:
     assert not Simulator(world=world).pose_collides(*world.free_point, margin=0.02)
 
 
-def test_generated_room_has_a_partition_with_a_doorway_between_both_sides(world: World) -> None:
-    if world.name == "fig1_office":
-        pytest.skip("the Fig. 1 office is one open room")
+def test_generated_room_has_a_partition_with_a_doorway_between_both_sides(
+    generated_world: World,
+) -> None:
+    world = generated_world
     partitions = [p for p in world.walls if p.name.startswith("partition_")]
     assert partitions
-    x0, y0, x1, y1 = partitions[0].bbox()
-    horizontal = (x1 - x0) > (y1 - y0) or (
-        len(partitions) > 1 and all(abs(p.bbox()[1] - y0) < 1e-9 for p in partitions)
+    # The pieces of one partition share the line they stand on, one wall thickness wide.
+    boxes = np.array([p.bbox() for p in partitions])
+    horizontal = (
+        np.allclose(boxes[:, 3] - boxes[:, 1], WALL_THICKNESS) and np.ptp(boxes[:, 1]) < 1e-9
     )
-    line = (y0 + y1) / 2 if horizontal else (x0 + x1) / 2
+    axis = 1 if horizontal else 0
+    assert np.ptp(boxes[:, axis]) < 1e-9
+    line = float(boxes[0, axis] + boxes[0, axis + 2]) / 2
     info = world_grid(world, 0.05)
     reach = reachable_free(world, info, obstacle_cells(world, info, ROBOT), ROBOT)
     xs, ys = info.cell_centres()
