@@ -4,9 +4,14 @@
 
     Root (selector, reactive)
       BumpReaction (sequence): BumpDetected, Stop, RecordCollision, MarkBumper, BackUp, Replan
-      GoalCheck: GoalReached
-      Navigate (sequence, reactive): ComputePath, FollowPath
-      Recovery (sequence): CountRecovery, ClearObstacleLayer, Spin, Wait
+      Active (sequence, reactive): StillNavigating, Drive
+        Drive (selector, reactive)
+          GoalCheck: GoalReached
+          Navigate (sequence, reactive): ComputePath, FollowPath
+          Recovery (sequence): CountRecovery, ClearObstacleLayer, Spin, Wait
+
+``StillNavigating`` stops the tick once a leaf has ended the run (a give-up in the bump
+reaction), so nothing after it plans, counts a recovery or turns a failure into a success.
 
 The leaves are thin: they call a :class:`NavContext` (the navigator), as Nav2's BT nodes call
 their servers, so the tree's logic is testable without planners and the planners without it.
@@ -62,6 +67,7 @@ class NavContext(Protocol):
     def spin_step(self) -> bool: ...
     def command_zero(self) -> None: ...
     def fired(self, name: str) -> None: ...
+    def active(self) -> bool: ...
     @property
     def collisions(self) -> int: ...
     @property
@@ -125,6 +131,14 @@ class Replan(_Leaf):
     def update(self) -> Status:
         self.ctx.request_replan()
         return Status.SUCCESS
+
+
+class StillNavigating(_Leaf):
+    def initialise(self) -> None:
+        pass
+
+    def update(self) -> Status:
+        return Status.SUCCESS if self.ctx.active() else Status.FAILURE
 
 
 class GoalReached(_Leaf):
@@ -218,9 +232,11 @@ def build_tree(ctx: NavContext) -> py_trees.behaviour.Behaviour:
             Wait("Wait", ctx),
         ],
     )
-    return py_trees.composites.Selector(
-        "Root", memory=False, children=[bump, goal, navigate, recovery]
+    drive = py_trees.composites.Selector("Drive", memory=False, children=[goal, navigate, recovery])
+    active = py_trees.composites.Sequence(
+        "Active", memory=False, children=[StillNavigating("StillNavigating", ctx), drive]
     )
+    return py_trees.composites.Selector("Root", memory=False, children=[bump, active])
 
 
 def render_tree(root: py_trees.behaviour.Behaviour) -> str:

@@ -262,6 +262,46 @@ def _add_segment(sub) -> None:
     p.set_defaults(handler=_cmd_segment)
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from navstack.layers.learned import BUNDLED_MODEL
+    from navstack.learning.checkpoint import load_checkpoint
+    from sims.evaluation import evaluate_split, format_scores
+
+    model, cfg = load_checkpoint(args.model or BUNDLED_MODEL)
+    result = evaluate_split(
+        model,
+        args.split,
+        resolution=cfg.resolution,
+        orientations=args.orientations,
+        dtype="bf16" if args.bf16 else "float32",
+        progress=not args.quiet,
+    )
+    print(format_scores(result))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="precision, recall and AP of a model's segmentation on a world split",
+        description="Pixel-wise precision and recall at 0.5 and average precision over the "
+        "valid cells of every world in the split, for the model and for occupancy only.",
+    )
+    p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
+    p.add_argument("--split", default="test", choices=["train", "val", "test", "new"])
+    p.add_argument("--orientations", type=int, default=8)
+    p.add_argument("--bf16", action="store_true", help="segment under bf16 autocast")
+    p.add_argument("--out", help="also write the metrics as JSON")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(handler=_cmd_evaluate)
+
+
 _COMMANDS: list[Callable] = [
     _add_world,
     _add_run,
@@ -269,6 +309,7 @@ _COMMANDS: list[Callable] = [
     _add_collect,
     _add_train,
     _add_segment,
+    _add_evaluate,
 ]
 
 

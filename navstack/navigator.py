@@ -172,6 +172,9 @@ class Navigator:
         return render_tree(self.tree)
 
     # -- NavContext: what the behaviour tree calls -----------------------------------------------
+    def active(self) -> bool:
+        return self.state.status == "running"
+
     def fired(self, name: str) -> None:
         self.state.fired.append((round(self.now, 3), name))
 

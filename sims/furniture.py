@@ -181,9 +181,10 @@ def bed(rng: np.random.Generator) -> Built:
 
 
 def nightstand(rng: np.random.Generator) -> Built:
-    """Small cabinet beside a bed."""
+    """Bedside cabinet on slim legs: the laser passes under its body (0.32-0.6 m)."""
     w, d = _u(rng, 0.4, 0.55), _u(rng, 0.35, 0.45)
-    return Built([box("body", 0, 0, w, d, 0.0, 0.55)], w, d, {"width": w, "depth": d})
+    parts = [*_legs(w, d, 0.02, 0.015, 0.32), box("body", 0, 0, w, d, 0.32, 0.6)]
+    return Built(parts, w, d, {"width": w, "depth": d})
 
 
 def wardrobe(rng: np.random.Generator) -> Built:
@@ -336,7 +337,9 @@ CATALOGUE: dict[str, FurnitureType] = {
         FurnitureType("sofa", ("living_room",), "wall", sofa, "solid, seen whole"),
         FurnitureType("armchair", ("living_room",), "free", armchair, "solid, seen whole"),
         FurnitureType("bed", ("bedroom",), "wall", bed, "solid, seen whole"),
-        FurnitureType("nightstand", ("bedroom",), "wall", nightstand, "solid, seen whole"),
+        FurnitureType(
+            "nightstand", ("bedroom",), "wall", nightstand, "body on legs above the laser"
+        ),
         FurnitureType("wardrobe", ("bedroom", "office"), "wall", wardrobe, "solid, tall"),
         FurnitureType(
             "shelf",

@@ -1,6 +1,6 @@
 """The learned-collision layer: the static map segmented by the collision network.
 
-Cells whose predicted collision probability reaches ``threshold`` become LETHAL, so the
+Cells whose predicted collision probability exceeds ``threshold`` become LETHAL, so the
 planner treats a table top it has never seen like the legs it has. With ``graded``, cells
 below the threshold get a proportional cost, so paths also keep away from likely collisions.
 Cells unknown in the map have no opinion (NO_INFORMATION), so unknown stays unknown.
@@ -67,7 +67,7 @@ def probability_to_costs(probs: np.ndarray, threshold: float, *, graded: bool) -
         costs[known] = np.clip(graded_cost, 0, INSCRIBED_INFLATED_OBSTACLE - 1)[known]
     else:
         costs[known] = FREE_SPACE
-    costs[known & (p >= threshold)] = LETHAL_OBSTACLE
+    costs[known & (p > threshold)] = LETHAL_OBSTACLE
     return costs
 
 

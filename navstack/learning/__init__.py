@@ -24,6 +24,7 @@ from navstack.learning.models import (
 from navstack.learning.patches import extract_patches
 from navstack.learning.segmentation import (
     classify_patches,
+    influence_radius,
     segment,
     segment_map,
     segment_orientations,
@@ -42,6 +43,7 @@ __all__ = [
     "classify_patches",
     "evaluate_map",
     "extract_patches",
+    "influence_radius",
     "load_checkpoint",
     "precision_recall_at",
     "save_checkpoint",

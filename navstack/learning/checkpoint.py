@@ -131,7 +131,7 @@ def _read_config(path: Path) -> ModelConfig:
     try:
         check_input_size(doc["input_size"])
     except ConfigError as e:
-        raise _err(path, f"'input_size': {e}") from None
+        raise _err(path, f"'input_size': {str(e).removeprefix('input_size ')}") from None
     try:
         canonical_model_type(doc["model_type"])
     except ConfigError as e:
@@ -147,19 +147,17 @@ def _load_state(path: Path) -> dict[str, torch.Tensor]:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         msg = str(e)
-        if "Weights only load failed" in msg or "weights_only" in msg:
-            glob = re.search(r"GLOBAL (\S+)", msg)
-            why = re.search(r"WeightsUnpickler error:\s*(.*?)\s*(?:\n\n|$)", msg, re.S)
-            if glob:
-                detail = f"; it needs {glob.group(1)}"
-            elif why and why.group(1):
-                detail = f"; {why.group(1).splitlines()[0]}"
-            else:
-                detail = ""
+        glob = re.search(r"GLOBAL (\S+)", msg)
+        if glob:
             raise _err(
                 path,
-                "is not a weights-only state dict: torch.load(weights_only=True) refused it"
-                f"{detail} (save with torch.save(model.state_dict(), path))",
+                "is not a weights-only state dict: torch.load(weights_only=True) refused it; "
+                f"it needs {glob.group(1)} (save with torch.save(model.state_dict(), path))",
+            ) from None
+        why = re.search(r"WeightsUnpickler error:\s*(.*?)\s*(?:\n\n|$)", msg, re.S)
+        if why and why.group(1):
+            raise _err(
+                path, f"corrupt or not a torch file (unpickling failed: {why.group(1).strip()})"
             ) from None
         first = msg.splitlines()[0] if msg else repr(e)
         raise _err(path, f"corrupt or not a torch file ({first})") from None

@@ -59,10 +59,10 @@ def gather_cells(padded: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray
     measured in cells from the map's lower-left corner (cell [r, c] spans [c, c+1) x [r, r+1)).
     Points off the map read UNKNOWN. Returns float32 of the same shape.
     """
-    return _gather_framed(padded, np.asarray(x) + 1.0, np.asarray(y) + 1.0)
+    return gather_cells_framed(padded, np.asarray(x) + 1.0, np.asarray(y) + 1.0)
 
 
-def _gather_framed(padded: np.ndarray, xf: np.ndarray, yf: np.ndarray) -> np.ndarray:
+def gather_cells_framed(padded: np.ndarray, xf: np.ndarray, yf: np.ndarray) -> np.ndarray:
     """:func:`gather_cells` for coordinates already shifted by +1 into the frame."""
     rows, cols = padded.shape
     xf, yf = np.broadcast_arrays(xf, yf)
@@ -132,5 +132,5 @@ def extract_patches(
         xb, yb = x[: b - a], y[: b - a]
         np.add(x_i[:, :, None], x_j[:, None, :], out=xb)
         np.add(y_i[:, :, None], y_j[:, None, :], out=yb)
-        out[a:b] = _gather_framed(padded, xb, yb)
+        out[a:b] = gather_cells_framed(padded, xb, yb)
     return out

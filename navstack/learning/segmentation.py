@@ -20,9 +20,11 @@ point. "Rotating back" reads, for each map cell, the lattice point nearest its c
 - At 45 degrees the nearest lattice point lies up to 0.71 cells from the cell centre; the
   result equals the patch classifier at that lattice point's pose (tested to 1e-5), which is
   the cell-centre patch shifted by that sub-cell offset (nearest-neighbour resampling).
-  Measured against the cell-centre patch: ~12 % of patch pixels differ near edges, and the
-  collision probability of a random network differs by at most ~0.2 (mean ~0.02); the
-  segmentation tests pin these bounds.
+  Measured against the cell-centre patch on a 40 x 37 room map (n = 20): 3.7 % of the patch
+  pixels differ (at object edges); the collision probability of a He-initialised random
+  network differs by 0.03-0.05 on average and 0.24-0.53 at worst (seeds 0-3); a trained
+  network's figure depends on how sharply it answers edges. The tests pin the pixel share
+  (< 5 %) and, for one seeded network, mean < 0.05 and max < 0.3.
 
 The per-cell maximum over orientations is the result; cells UNKNOWN in the map are NaN.
 Big canvases are cut into tiles (exact: the networks are translation equivariant; tiles start
@@ -40,7 +42,7 @@ import torch
 
 from navstack.grid import UNKNOWN, GridInfo, OccupancyGrid
 from navstack.learning.models import CollisionNet
-from navstack.learning.patches import _gather_framed, padded_map, snap_trig
+from navstack.learning.patches import gather_cells_framed, padded_map, snap_trig
 
 #: Output cells per tile side when a canvas is cut into tiles (a multiple of 4).
 DEFAULT_TILE = 256
@@ -230,7 +232,7 @@ def _canvas(padded: np.ndarray, n: int, phi: float, win: _Window) -> _Canvas:
     # map point (cells) = (0.5, 0.5) + u * forward + v * left; +1 for the frame of `padded`
     xf = 1.5 + u * cs - v * sn
     yf = 1.5 + u * sn + v * cs
-    return _Canvas(_gather_framed(padded, xf, yf), ua - u_lo, vb - v_lo)
+    return _Canvas(gather_cells_framed(padded, xf, yf), ua - u_lo, vb - v_lo)
 
 
 def rotated_canvas(trinary: np.ndarray, n: int, angle: float, window: object = None) -> np.ndarray:
@@ -412,7 +414,7 @@ def resample_trinary(
     ratio = resolution / info.resolution
     y = (np.arange(new.height) + 0.5) * ratio
     x = (np.arange(new.width) + 0.5) * ratio
-    out = _gather_framed(padded_map(trinary), x[None, :] + 1.0, y[:, None] + 1.0)
+    out = gather_cells_framed(padded_map(trinary), x[None, :] + 1.0, y[:, None] + 1.0)
     return out, new
 
 

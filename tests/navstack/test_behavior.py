@@ -34,6 +34,9 @@ class FakeNav:
     _spin_left: int = 0
 
     # conditions and counters
+    def active(self) -> bool:
+        return self.status == "running"
+
     def pending_bumps(self) -> list:
         return self.bumps
 
@@ -242,6 +245,8 @@ def test_the_tree_gives_up_when_collisions_exceed_max_collisions():
     last = nav.calls[nav.calls.index("give_up") - 1 :]
     assert last[0] == "record_collisions"
     assert "start_backup" not in last and "mark_bumper" not in last
+    # and nothing after the give-up plans, drives or counts a recovery in the same tick
+    assert last == ["record_collisions", "give_up"]
 
 
 @pytest.mark.parametrize(

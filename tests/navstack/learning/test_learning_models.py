@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from learning_helpers import seeded_model
+from learning_helpers import seeded_model, torch_single_thread  # noqa: F401
 
 from navstack.errors import ConfigError
 from navstack.learning.models import (
@@ -20,7 +20,8 @@ from navstack.learning.models import (
 )
 
 SIZES = list(range(20, 101, 4))
-KEYS = [f"{layer}.{p}" for layer in ("conv1", "conv2", "fc1", "fc2", "fc3") for p in ("weight", "bias")]
+LAYERS = ("conv1", "conv2", "fc1", "fc2", "fc3")
+KEYS = [f"{layer}.{p}" for layer in LAYERS for p in ("weight", "bias")]
 
 
 def _input(rows: int, cols: int, seed: int = 0) -> torch.Tensor:

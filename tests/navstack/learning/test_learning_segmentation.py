@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 import torch
-from learning_helpers import cell_poses, offset_info, random_trinary, room_trinary, seeded_model
+from learning_helpers import (  # noqa: F401
+    cell_poses,
+    offset_info,
+    random_trinary,
+    room_trinary,
+    seeded_model,
+    torch_single_thread,
+)
 
 from navstack.costmap import CellWindow
 from navstack.grid import GridInfo, OccupancyGrid
@@ -76,8 +83,8 @@ def test_nearest_lattice_pose_is_within_half_a_cell_diagonal_of_the_cell_centre(
 
 
 def test_segmentation_at_45_degrees_agrees_with_cell_centre_patches_within_tolerance():
-    # Measured on this room map: 3.2 % of patch pixels differ; a He-initialised random net
-    # differs by 0.033 on average, 0.19 at most (a trained net is smoother than random).
+    # Measured on this room map: 3.7 % of patch pixels differ; this He-initialised random
+    # net differs by 0.035 on average, 0.24 at most (seeds 0-3: 0.03-0.05, 0.24-0.53).
     info = GridInfo(resolution=0.05, width=37, height=40)
     t = room_trinary(40, 37)
     model = seeded_model("dilated_fcn_lenet", N, seed=1)
@@ -207,6 +214,18 @@ def test_resampling_a_finer_map_takes_the_cell_under_each_new_centre():
     coarse, new = resample_trinary(t, info, 0.05)
     assert (new.width, new.height, new.resolution) == (4, 3, 0.05)
     np.testing.assert_array_equal(coarse, t[1::2, 1::2])
+
+
+def test_segment_map_of_a_finer_map_gives_each_cell_the_model_cell_under_it():
+    info = GridInfo(resolution=0.025, width=30, height=26)
+    t = np.kron(random_trinary(13, 15, seed=24), np.ones((2, 2), np.float32))
+    grid = OccupancyGrid(info, np.where(t == 0.5, np.nan, t))
+    model = seeded_model("dilated_fcn_lenet", N, seed=25, gain=2.0)
+    out = segment_map(grid, model, 0.05)
+    coarse = segment_orientations(model, t[1::2, 1::2]).max(axis=0)
+    expected = np.kron(coarse, np.ones((2, 2), np.float32))
+    expected[t == 0.5] = np.nan
+    np.testing.assert_array_equal(out.data, expected)
 
 
 def test_bf16_autocast_is_close_to_fp32():
