@@ -302,6 +302,69 @@ def _add_evaluate(sub) -> None:
     p.set_defaults(handler=_cmd_evaluate)
 
 
+def _cmd_retrain(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from navstack.experience import read_examples
+    from navstack.learning.dataset import load_dataset
+    from navstack.learning.training import TrainParams, train_to_directory
+    from navstack.mapio import load_map
+
+    base = load_dataset(args.data)
+    examples = [e for e in read_examples(args.experience) if args.all_labels or e.label == 1]
+    maps = {}
+    if args.map:
+        grid = load_map(args.map)
+        for name in {e.world for e in examples} or {"robot"}:
+            maps[name or "robot"] = grid
+        examples = [e if e.world else dataclasses.replace(e, world="robot") for e in examples]
+    data = base.add_examples(examples, copies=args.copies, maps=maps)
+    val = load_dataset(args.val) if args.val else None
+    params = TrainParams(epochs=args.epochs, seed=args.seed, bf16=args.bf16)
+    out = train_to_directory(
+        data,
+        args.out,
+        params=params,
+        val_set=val,
+        progress=not args.quiet,
+        extra={
+            "retrained_with": str(args.experience),
+            "new_examples": len(examples),
+            "copies": args.copies,
+        },
+    )
+    print(
+        f"retrained from scratch on {len(base)} + {len(examples)} x {args.copies} examples; "
+        f"wrote {out}"
+    )
+    return 0
+
+
+def _add_retrain(sub) -> None:
+    p = sub.add_parser(
+        "retrain",
+        help="retrain from scratch with the robot's own bumps added (the paper's way)",
+        description="Add the collision examples of an experience store, each 100 times, to a "
+        "dataset and retrain from scratch with the paper's settings (Sec. IV-E).",
+    )
+    p.add_argument("data", help="base dataset directory from `navstack collect`")
+    p.add_argument("--experience", required=True, help="experience.jsonl of a robot's runs")
+    p.add_argument("--map", help="the robot's map yaml (when the dataset has no map of its world)")
+    p.add_argument("--out", required=True, help="checkpoint directory to write")
+    p.add_argument("--copies", type=int, default=100)
+    p.add_argument(
+        "--all-labels",
+        action="store_true",
+        help="also add the free examples recorded while driving",
+    )
+    p.add_argument("--val", help="validation dataset")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(handler=_cmd_retrain)
+
+
 _COMMANDS: list[Callable] = [
     _add_world,
     _add_run,
@@ -310,6 +373,7 @@ _COMMANDS: list[Callable] = [
     _add_train,
     _add_segment,
     _add_evaluate,
+    _add_retrain,
 ]
 
 

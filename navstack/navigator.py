@@ -81,6 +81,7 @@ class Navigator:
         occupancy: OccupancyGrid,
         experience: ExperienceStore | None = None,
         world_name: str = "",
+        seed: int = 0,
     ) -> None:
         self.config = config
         self.params: BehaviorParams = config.behavior
@@ -118,6 +119,11 @@ class Navigator:
         self._progress_time: float | None = None
         self._obstacle_layers = self.costmap.layers_of_type("obstacle")
         self._bumper_layers = self.costmap.layers_of_type("bumper")
+        self._learners = [
+            layer for layer in self.costmap.layers_of_type("learned") if layer.params.online
+        ]
+        self._rng = np.random.default_rng(seed)
+        self._next_free_sample = 0.0
         self.costmap.update(self.pose)
 
     # -- public API ------------------------------------------------------------------------------
@@ -149,6 +155,8 @@ class Navigator:
         self.pose = tuple(float(v) for v in obs.pose)
         self.velocity = (float(obs.velocity[0]), float(obs.velocity[1]))
         self._pending.extend(obs.bumps)
+        for layer in self._learners:
+            layer.poll_model()
         if obs.scan is not None:
             for layer in self._obstacle_layers:
                 layer.mark(self.pose, obs.scan.angles, obs.scan.ranges)
@@ -157,6 +165,8 @@ class Navigator:
         if self.state.status != "running":
             return Command(0.0, 0.0)
         self._direct = False
+        if self._learners and not obs.bumps:
+            self._sample_free()
         self.tree.tick_once()
         v, w = self._cmd
         if self.state.status != "running":
@@ -201,15 +211,16 @@ class Navigator:
     def record_collisions(self) -> list[Bump]:
         bumps, self._pending = self._pending, []
         for b in bumps:
-            self.experience.add(
-                CollisionExample(
-                    time=b.time,
-                    pose=self.pose,
-                    point=tuple(b.point),
-                    direction=tuple(b.direction),
-                    world=self.world_name,
-                )
+            example = CollisionExample(
+                time=b.time,
+                pose=self.pose,
+                point=tuple(b.point),
+                direction=tuple(b.direction),
+                world=self.world_name,
             )
+            self.experience.add(example)
+            for layer in self._learners:
+                layer.observe(example)
         self.state.collisions += len(bumps)
         self._recorded = bumps
         self._set(0.0, 0.0, direct=True)
@@ -346,6 +357,37 @@ class Navigator:
         return False
 
     # -- internals -------------------------------------------------------------------------------
+    def _sample_free(self) -> None:
+        """Every second of collision-free driving, two free examples for online learning:
+        the front point and a random point inside the footprint, with the robot's heading
+        (the labels of the paper's data collection)."""
+        if self.now < self._next_free_sample or abs(self.velocity[0]) < 0.05:
+            return
+        self._next_free_sample = self.now + 1.0
+        x, y, th = self.pose
+        r = self.config.costmap.robot_radius
+        a, rho = self._rng.uniform(0, 2 * math.pi), r * math.sqrt(self._rng.uniform())
+        heading = (math.cos(th), math.sin(th))
+        for px, py in (
+            (x + r * heading[0], y + r * heading[1]),
+            (x + rho * math.cos(a), y + rho * math.sin(a)),
+        ):
+            example = CollisionExample(
+                time=self.now,
+                pose=self.pose,
+                point=(px, py),
+                direction=heading,
+                label=0,
+                world=self.world_name,
+            )
+            self.experience.add(example)
+            for layer in self._learners:
+                layer.observe(example)
+
+    @property
+    def learned_layers(self) -> list:
+        return list(self.costmap.layers_of_type("learned"))
+
     def _set(self, v: float, w: float, *, direct: bool) -> None:
         self._cmd = (float(v), float(w))
         self._direct = direct

@@ -241,6 +241,7 @@ def run_once(
     bumper_points: np.ndarray | None = None,
     experience: ExperienceStore | None = None,
     record_frames: bool = False,
+    learned_state: dict | None = None,
 ) -> tuple[RunRecord, Navigator]:
     """Drive the stack from ``start`` to ``goal`` once in a fresh simulator."""
     from sims.laser import Laser
@@ -254,8 +255,19 @@ def run_once(
         )
     sim.set_pose(*start)
     nav = Navigator(
-        config=config, occupancy=occupancy, experience=experience, world_name=world.name
+        config=config,
+        occupancy=occupancy,
+        experience=experience,
+        world_name=world.name,
+        seed=seed,
     )
+    # A robot that learns while operating keeps what it learned from run to run.
+    if learned_state:
+        for layer in nav.learned_layers:
+            if layer.learner is not None:
+                layer.experience = list(learned_state["experience"])
+                layer.set_model(learned_state["model"])
+        nav.costmap.update(start)
     if bumper_points is not None and len(bumper_points):
         for layer in nav.bumper_layers:
             for x, y in bumper_points:
@@ -382,6 +394,7 @@ def run_scenario(
         experience = ExperienceStore(out / "experience.jsonl")
     records: list[RunRecord] = []
     bumper_points: np.ndarray | None = None
+    learned_state: dict | None = None
     lines = []
     for i in tqdm(range(runs), desc=spec.name, unit="run", disable=not progress):
         if spec.start is not None:
@@ -402,7 +415,13 @@ def run_scenario(
             bumper_points=bumper_points,
             experience=experience,
             record_frames=animate,
+            learned_state=learned_state,
         )
+        online = [layer for layer in nav.learned_layers if layer.learner is not None]
+        if online:
+            online[0].learner.wait()
+            online[0].poll_model()
+            learned_state = {"model": online[0].model, "experience": online[0].experience}
         if config.bumper_persist_across_runs and nav.bumper_layers:
             bumper_points = nav.bumper_layers[0].points.copy()
             if out is not None:

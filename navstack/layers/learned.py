@@ -14,6 +14,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -45,8 +46,14 @@ class LearnedParams:
     orientations: int = 8
     #: Cost proportional to the probability below the threshold (else FREE there).
     graded: bool = False
-    #: Learn while operating (fine-tune from the experience store in the background).
+    #: Learn while operating: fine-tune on the robot's bumps and free driving, swap the
+    #: network in between control cycles and re-segment.
     online: bool = False
+    #: ``background`` (a thread; the swap happens when it is done) or ``sync`` (fine-tune at
+    #: the bump, so runs are reproducible).
+    online_mode: Literal["background", "sync"] = "background"
+    online_lr: float = 0.005
+    online_steps: int = 150
     #: Segment under bf16 autocast (faster on AMX CPUs); fp32 otherwise.
     bf16: bool = False
 
@@ -95,6 +102,40 @@ class LearnedLayer(Layer):
         self.probabilities: np.ndarray | None = None
         self._costs: np.ndarray | None = None
         self.segmentations = 0
+        self.experience: list = []
+        self._learner = None
+        if self.params.online:
+            from navstack.learning.online import OnlineLearner, OnlineParams
+
+            self._learner = OnlineLearner(
+                params=OnlineParams(lr=self.params.online_lr, steps=self.params.online_steps),
+                mode=self.params.online_mode,
+            )
+
+    # -- learning while operating ------------------------------------------------------------
+    @property
+    def learner(self):
+        """The online learner (None unless ``online: true``)."""
+        return self._learner
+
+    def observe(self, example) -> None:
+        """Keep an experience example; a bump starts a fine-tune of the current network."""
+        if self._learner is None:
+            return
+        self.experience.append(example)
+        if example.label == 1 and self._grid is not None:
+            self._learner.submit(self.model, self.experience, self._grid)
+            self.poll_model()
+
+    def poll_model(self) -> bool:
+        """Swap in a fine-tuned network if one is ready; True when the costs changed."""
+        if self._learner is None:
+            return False
+        new = self._learner.poll()
+        if new is None:
+            return False
+        self.set_model(new)
+        return True
 
     # -- model -------------------------------------------------------------------------------
     @property

@@ -20,7 +20,6 @@ import pickle
 import re
 import shutil
 import tempfile
-import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -161,7 +160,7 @@ def _load_state(path: Path) -> dict[str, torch.Tensor]:
             ) from None
         first = msg.splitlines()[0] if msg else repr(e)
         raise _err(path, f"corrupt or not a torch file ({first})") from None
-    except (RuntimeError, EOFError, ValueError, zipfile.BadZipFile, OSError, KeyError) as e:
+    except Exception as e:  # torch.load fails in many ways on a damaged file
         text = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise _err(path, f"corrupt or not a torch file ({text})") from None
     # tolerate the common wrappers {'state_dict': ...} and DataParallel's 'module.' prefix

@@ -166,19 +166,14 @@ def upsample_stride4(coarse: torch.Tensor, rows: int, cols: int) -> torch.Tensor
     window is (``p = 4 o`` returns coarse ``o`` exactly); past the last coarse sample the edge
     value is held. (``F.interpolate(scale_factor=4)`` would shift the map by 1.5 cells.)
     """
-
-    def axis(size: int, coarse_size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        pos = torch.arange(size, device=coarse.device, dtype=torch.float32) / 4.0
-        lo = pos.floor().long().clamp(max=coarse_size - 1)
-        hi = (lo + 1).clamp(max=coarse_size - 1)
-        frac = (pos - lo.float()).clamp(0.0, 1.0)
-        frac = torch.where(hi == lo, torch.zeros_like(frac), frac)
-        return lo, hi, frac.to(coarse.dtype)
-
-    r0, r1, fr = axis(rows, coarse.shape[-2])
-    c0, c1, fc = axis(cols, coarse.shape[-1])
-    top = coarse[..., r0, :] * (1 - fr)[:, None] + coarse[..., r1, :] * fr[:, None]
-    return top[..., c0] * (1 - fc) + top[..., c1] * fc
+    h, w = coarse.shape[-2:]
+    # align_corners=True onto 4 (h - 1) + 1 samples puts output p at coarse p / 4 exactly
+    up = F.interpolate(coarse, size=(4 * h - 3, 4 * w - 3), mode="bilinear", align_corners=True)
+    up = up[..., :rows, :cols]
+    pad_r, pad_c = rows - up.shape[-2], cols - up.shape[-1]
+    if pad_r > 0 or pad_c > 0:
+        up = F.pad(up, (0, max(pad_c, 0), 0, max(pad_r, 0)), mode="replicate")
+    return up
 
 
 class FCNLeNet(_LeNet):

@@ -1,0 +1,168 @@
+"""Learning while operating: collisions per run and AP over repeated runs in a held-out world.
+
+    python experiments/online_learning.py [--world office:300] [--runs 10] [--model DIR]
+
+The robot runs ``--runs`` navigations between seeded start/goal pairs in a world of the
+held-out "new environment" split, with the learned layer in ``online: true`` (sync mode, so
+the experiment is reproducible): every bump fine-tunes the network, which is swapped in and
+re-segments the map; the model carries over from run to run. The bumper layer is NOT kept
+between runs, so what carries over is what the network learned. The same pairs are run with
+the model frozen (``online: false``) as the baseline. After each run the current network's
+AP on that world (against its ground truth) is printed.
+
+Writes experiments/results/online_learning.{json,md,png}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from navstack.config import load_config
+from navstack.layers.learned import BUNDLED_MODEL
+from navstack.learning.checkpoint import load_checkpoint
+from navstack.learning.metrics import average_precision, precision_recall_at
+from navstack.learning.segmentation import segment_map
+from sims.ground_truth import IGNORE, collision_labels
+from sims.mapping import explore_world
+from sims.robot import RobotSpec
+from sims.scenario import SamplerSpec, run_once, sample_start_goal
+from sims.worlds import generate_world
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def world_ap(model, grid, gt) -> dict[str, float]:
+    seg = segment_map(grid, model, 0.05)
+    valid = gt != IGNORE
+    y = (gt[valid] == 1).astype(np.int64)
+    s = np.where(np.isnan(seg.data), 0.5, seg.data)[valid]
+    p, r = precision_recall_at(y, s, 0.5)
+    return {"ap": average_precision(y, s), "precision": p, "recall": r}
+
+
+def with_online(config, online: bool, model_dir: str):
+    plugins = []
+    for p in config.costmap.plugins:
+        if p.type == "learned":
+            params = dataclasses.replace(
+                p.params, online=online, online_mode="sync", model=model_dir
+            )
+            p = dataclasses.replace(p, params=params)
+        plugins.append(p)
+    costmap = dataclasses.replace(config.costmap, plugins=tuple(plugins))
+    return dataclasses.replace(config, costmap=costmap, bumper_persist_across_runs=False)
+
+
+def series(world, grid, gt, config, pairs, *, label: str) -> list[dict]:
+    robot = RobotSpec()
+    state = None
+    rows = []
+    for i, (start, goal) in enumerate(pairs):
+        rec, nav = run_once(
+            world=world,
+            occupancy=grid,
+            config=config,
+            robot=robot,
+            start=start,
+            goal=goal,
+            seed=1000 + i,
+            run=i,
+            time_limit=90.0,
+            learned_state=state,
+        )
+        layer = nav.learned_layers[0]
+        if layer.learner is not None:
+            layer.poll_model()
+            state = {"model": layer.model, "experience": layer.experience}
+        metrics = world_ap(layer.model, grid, gt)
+        rows.append({"run": i, "collisions": rec.collisions, "outcome": rec.outcome, **metrics})
+        print(
+            f"{label:>7} run {i:2d}: {rec.collisions:2d} collisions ({rec.outcome:9s}) "
+            f"AP {100 * metrics['ap']:5.1f}  recall {100 * metrics['recall']:5.1f}",
+            flush=True,
+        )
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--world", default="office:300", help="category:seed of a held-out world")
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--model", default=str(BUNDLED_MODEL))
+    ap.add_argument("--config", default=str(ROOT / "configs" / "learned.yaml"))
+    ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--out", default=str(ROOT / "experiments" / "results" / "online_learning"))
+    args = ap.parse_args()
+    cat, seed = args.world.split(":")
+    world = generate_world(cat, int(seed))
+    grid = explore_world(world, seed=world.seed)
+    gt = collision_labels(world, grid.info)
+    rng = np.random.default_rng(args.seed)
+    pairs = [
+        sample_start_goal(world, RobotSpec(), rng, SamplerSpec(min_distance=3.0))
+        for _ in range(args.runs)
+    ]
+    base = load_config(args.config)
+    model, _ = load_checkpoint(args.model)
+    print(f"{world.name}: initial AP {100 * world_ap(model, grid, gt)['ap']:.1f}")
+    frozen = series(world, grid, gt, with_online(base, False, args.model), pairs, label="frozen")
+    online = series(world, grid, gt, with_online(base, True, args.model), pairs, label="online")
+    half = args.runs // 2
+    summary = {
+        "world": world.name,
+        "runs": args.runs,
+        "frozen": frozen,
+        "online": online,
+        "collisions_first_half": {
+            "frozen": sum(r["collisions"] for r in frozen[:half]),
+            "online": sum(r["collisions"] for r in online[:half]),
+        },
+        "collisions_second_half": {
+            "frozen": sum(r["collisions"] for r in frozen[half:]),
+            "online": sum(r["collisions"] for r in online[half:]),
+        },
+        "ap_first": online[0]["ap"],
+        "ap_last": online[-1]["ap"],
+    }
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(summary, indent=1) + "\n")
+    lines = [
+        f"# Learning while operating in {world.name}",
+        "",
+        "| run | collisions (frozen) | collisions (online) | AP online |",
+        "|---:|---:|---:|---:|",
+    ]
+    for f, o in zip(frozen, online, strict=True):
+        lines.append(f"| {f['run']} | {f['collisions']} | {o['collisions']} | {100 * o['ap']:.1f} |")
+    lines.append("")
+    lines.append(f"command: `python experiments/online_learning.py --world {args.world} "
+                 f"--runs {args.runs}`")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    runs = [r["run"] for r in online]
+    a.plot(runs, np.cumsum([r["collisions"] for r in frozen]), "o-", label="frozen model")
+    a.plot(runs, np.cumsum([r["collisions"] for r in online]), "o-", label="online")
+    a.set_xlabel("run")
+    a.set_ylabel("cumulative collisions")
+    a.legend()
+    b.plot(runs, [100 * r["ap"] for r in online], "o-", color="#2ca02c")
+    b.set_xlabel("run")
+    b.set_ylabel(f"AP on {world.name} [%]")
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=90)
+    print(json.dumps({k: v for k, v in summary.items() if k not in ("frozen", "online")}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,140 @@
+"""Learning while operating: fine-tune the collision network on the robot's own experience.
+
+The paper integrates new bumps by adding them 100 times to the training set and retraining
+from scratch (``navstack retrain``). On the robot that is too slow to do after every bump, so
+:class:`OnlineLearner` fine-tunes a copy of the current network on the experience gathered so
+far (bumps as collisions, collision-free driving as free examples, on the robot's own map)
+with the paper's weighted loss, a few hundred SGD steps at a small learning rate, and hands
+the new network over when it is ready. In ``background`` mode this runs in a thread and the
+learned layer swaps the network in between two control cycles; ``sync`` mode fine-tunes in
+the caller, so closed-loop runs stay reproducible.
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from navstack.experience import CollisionExample
+from navstack.grid import OccupancyGrid
+
+
+@dataclass(frozen=True)
+class OnlineParams:
+    """Fine-tuning settings (learning rate, steps and batch per update)."""
+
+    lr: float = 0.005
+    steps: int = 150
+    batch_size: int = 32
+    collision_weight: float = 2.0
+    seed: int = 0
+
+
+def experience_patches(
+    examples: Sequence[CollisionExample], grid: OccupancyGrid, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, n, n) patches and (N,) labels of experience examples on the robot's map.
+
+    A bump is oriented into the obstacle (DESIGN.md 6); a free example keeps the robot's
+    heading, which is what ``CollisionExample.theta`` gives for both.
+    """
+    from navstack.learning.patches import extract_patches
+
+    poses = np.array([[e.point[0], e.point[1], e.theta] for e in examples], dtype=np.float64)
+    labels = np.array([e.label for e in examples], dtype=np.int64)
+    return extract_patches(grid.trinary(), grid.info, poses.reshape(-1, 3), n), labels
+
+
+def fine_tune(
+    model: torch.nn.Module,
+    examples: Sequence[CollisionExample],
+    grid: OccupancyGrid,
+    params: OnlineParams = OnlineParams(),
+) -> torch.nn.Module:
+    """A fine-tuned copy of ``model`` (the original is left untouched)."""
+    new = copy.deepcopy(model)
+    if not examples:
+        return new
+    x, y = experience_patches(examples, grid, int(model.input_size))
+    xt = torch.from_numpy(x).unsqueeze(1)
+    yt = torch.from_numpy(y)
+    weight = torch.tensor([1.0, params.collision_weight])
+    rng = np.random.default_rng(params.seed + len(examples))
+    opt = torch.optim.SGD(new.parameters(), lr=params.lr)
+    new.train()
+    for _ in range(params.steps):
+        idx = torch.from_numpy(rng.integers(0, len(x), size=min(params.batch_size, len(x))))
+        logits = new(xt[idx]).reshape(len(idx), 2)
+        loss = F.cross_entropy(logits, yt[idx], weight=weight)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    new.eval()
+    return new
+
+
+class OnlineLearner:
+    """Fine-tunes on submitted experience, in a background thread or in the caller."""
+
+    def __init__(self, *, params: OnlineParams = OnlineParams(), mode: str = "background") -> None:
+        if mode not in ("background", "sync"):
+            raise ValueError(f"online mode must be 'background' or 'sync', got {mode!r}")
+        self.params = params
+        self.mode = mode
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._ready: torch.nn.Module | None = None
+        self._pending: tuple | None = None
+        self.updates = 0
+
+    def submit(
+        self, model: torch.nn.Module, examples: Sequence[CollisionExample], grid: OccupancyGrid
+    ) -> None:
+        """Fine-tune ``model`` on ``examples``; a newer submission replaces a queued one."""
+        job = (model, list(examples), grid)
+        if self.mode == "sync":
+            self._finish(fine_tune(*job, self.params))
+            return
+        with self._lock:
+            if self._thread is not None and self._thread.is_alive():
+                self._pending = job
+                return
+            self._start(job)
+
+    def _start(self, job: tuple) -> None:
+        def work() -> None:
+            current = job
+            while current is not None:
+                result = fine_tune(*current, self.params)
+                with self._lock:
+                    self._finish_locked(result)
+                    current, self._pending = self._pending, None
+
+        self._thread = threading.Thread(target=work, name="navstack-online-learner", daemon=True)
+        self._thread.start()
+
+    def _finish(self, model: torch.nn.Module) -> None:
+        with self._lock:
+            self._finish_locked(model)
+
+    def _finish_locked(self, model: torch.nn.Module) -> None:
+        self._ready = model
+        self.updates += 1
+
+    def poll(self) -> torch.nn.Module | None:
+        """The newest fine-tuned network, once (None when nothing new is ready)."""
+        with self._lock:
+            model, self._ready = self._ready, None
+        return model
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Block until background work is done (for shutdown and tests)."""
+        t = self._thread
+        if t is not None:
+            t.join(timeout)
