@@ -21,7 +21,7 @@ import torch.nn.functional as F
 
 from navstack.errors import ConfigError
 from navstack.learning.dataset import CollisionDataset
-from navstack.learning.models import build_model
+from navstack.learning.models import build_model, canonical_model_type, check_input_size
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,11 @@ class TrainParams:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
         if not self.lr > 0 or not 0 < self.lr_decay <= 1:
             raise ConfigError("train.lr must be > 0 and train.lr_decay in (0, 1]")
+        try:
+            check_input_size(self.input_size)
+            canonical_model_type(self.model_type)
+        except ConfigError as e:
+            raise ConfigError(f"train.{e}") from None
 
 
 def _codes(ds: CollisionDataset, n: int, chunk: int = 8192) -> np.ndarray:

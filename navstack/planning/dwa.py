@@ -56,7 +56,7 @@ class DwaParams:
     controller_frequency: float = 10.0
     sim_time: float = 1.7
     #: Integration step (s) of the rollouts.
-    sim_dt: float = 0.05
+    sim_dt: float = 0.1
     vx_samples: int = 20
     vth_samples: int = 20
     #: Lowest forward speed; 0 = never reverse (the behaviour tree backs up on its own).
