@@ -1,7 +1,7 @@
 # navstack stack config with the learned-collision layer (the paper's method as a plugin).
 #
 # The learned layer segments the static map with the collision network at 8 orientations and
-# marks every cell whose collision probability reaches `threshold` as LETHAL: table tops,
+# marks every cell whose collision probability exceeds `threshold` as LETHAL: table tops,
 # chair seats, overhangs and glass the laser never saw. The bumper layer still records every
 # bump, and inflation (always last) spreads cost around both.
 # Layout and keys as in configs/baseline.yaml.

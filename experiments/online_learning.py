@@ -139,10 +139,13 @@ def main() -> None:
         "|---:|---:|---:|---:|",
     ]
     for f, o in zip(frozen, online, strict=True):
-        lines.append(f"| {f['run']} | {f['collisions']} | {o['collisions']} | {100 * o['ap']:.1f} |")
+        lines.append(
+            f"| {f['run']} | {f['collisions']} | {o['collisions']} | {100 * o['ap']:.1f} |"
+        )
     lines.append("")
-    lines.append(f"command: `python experiments/online_learning.py --world {args.world} "
-                 f"--runs {args.runs}`")
+    lines.append(
+        f"command: `python experiments/online_learning.py --world {args.world} --runs {args.runs}`"
+    )
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     import matplotlib
 

@@ -195,7 +195,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         out = out.with_suffix(".yaml")
     out.parent.mkdir(parents=True, exist_ok=True)
     save_map(
-        OccupancyGrid(info=grid.info, data=seg.data, occupied_thresh=0.5, free_thresh=0.4999),
+        OccupancyGrid(info=grid.info, data=seg.data, occupied_thresh=1.0, free_thresh=0.0),
         out,
         mode="scale",
         image_format="png",
@@ -204,7 +204,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     _heatmap(grid, seg.data, out.with_suffix(".heatmap.png"))
     known = ~np.isnan(seg.data)
     print(
-        f"{args.map}: {int((seg.data[known] >= 0.5).sum())} of {int(known.sum())} known cells "
+        f"{args.map}: {int((seg.data[known] > 0.5).sum())} of {int(known.sum())} known cells "
         f"predicted in collision; wrote {out}, {out.with_suffix('.npy')}, "
         f"{out.with_suffix('.heatmap.png')}"
     )
@@ -365,7 +365,26 @@ def _add_retrain(sub) -> None:
     p.set_defaults(handler=_cmd_retrain)
 
 
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from sims.demo import run_demo
+
+    run_demo(out=Path(args.out))
+    return 0
+
+
+def _add_demo(sub) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="the Fig. 1 office with and without the learned layer (bundled model)",
+        description="Run scenarios/fig1_office.yaml with configs/baseline.yaml and "
+        "configs/learned.yaml, print collisions per run and write fig1_demo.png.",
+    )
+    p.add_argument("--out", default="out/fig1_demo", help="output directory")
+    p.set_defaults(handler=_cmd_demo)
+
+
 _COMMANDS: list[Callable] = [
+    _add_demo,
     _add_world,
     _add_run,
     _add_tree,

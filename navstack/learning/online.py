@@ -115,6 +115,10 @@ class OnlineLearner:
                 with self._lock:
                     self._finish_locked(result)
                     current, self._pending = self._pending, None
+                    if current is None:
+                        # under the lock: a submit from now on starts a new thread instead
+                        # of queueing behind this one, which is about to end
+                        self._thread = None
 
         self._thread = threading.Thread(target=work, name="navstack-online-learner", daemon=True)
         self._thread.start()
@@ -135,6 +139,7 @@ class OnlineLearner:
 
     def wait(self, timeout: float | None = None) -> None:
         """Block until background work is done (for shutdown and tests)."""
-        t = self._thread
+        with self._lock:
+            t = self._thread
         if t is not None:
             t.join(timeout)

@@ -45,7 +45,10 @@ class TrainParams:
             if getattr(self, key) < 1:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
         if not self.lr > 0 or not 0 < self.lr_decay <= 1:
-            raise ConfigError("train.lr must be > 0 and train.lr_decay in (0, 1]")
+            raise ConfigError(
+                "train.lr must be > 0 and train.lr_decay in (0, 1], "
+                f"got lr={self.lr!r}, lr_decay={self.lr_decay!r}"
+            )
         try:
             check_input_size(self.input_size)
             canonical_model_type(self.model_type)

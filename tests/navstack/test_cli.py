@@ -55,6 +55,15 @@ def test_an_unknown_category_is_refused_by_the_parser(capsys) -> None:
 def test_tree_prints_every_behaviour(capsys) -> None:
     assert cli.main(["tree"]) == 0
     text = capsys.readouterr().out
-    for name in ("BumpReaction", "BackUp", "Replan", "ComputePath", "FollowPath", "Recovery",
-                 "Spin", "Wait", "StillNavigating"):
+    for name in (
+        "BumpReaction",
+        "BackUp",
+        "Replan",
+        "ComputePath",
+        "FollowPath",
+        "Recovery",
+        "Spin",
+        "Wait",
+        "StillNavigating",
+    ):
         assert name in text

@@ -1,0 +1,178 @@
+"""Online learning: fine-tuning on the robot's experience and handing the network over."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+import torch
+from learning_helpers import seeded_model, torch_single_thread  # noqa: F401
+
+import navstack.learning.online as online
+from navstack.experience import CollisionExample
+from navstack.grid import GridInfo, OccupancyGrid
+from navstack.layers.learned import LearnedLayer, LearnedParams
+from navstack.learning.online import OnlineLearner, OnlineParams, experience_patches, fine_tune
+from navstack.learning.segmentation import classify_patches
+
+N = 20
+FAST = OnlineParams(steps=40)
+
+
+def room() -> OccupancyGrid:
+    """30 x 34 free room at 0.05 m with walls and a block (rows 10:14, cols 8:20)."""
+    data = np.zeros((30, 34), dtype=np.float32)
+    data[:, 0] = data[:, -1] = data[0, :] = data[-1, :] = 1.0
+    data[10:14, 8:20] = 1.0
+    return OccupancyGrid(GridInfo(0.05, 34, 30, 0.0, 0.0, 0.0), data)
+
+
+def bump(x: float, t: float = 0.0) -> CollisionExample:
+    """A bump just below the block's lower edge (y = 0.5 m), heading +y into it."""
+    return CollisionExample(time=t, pose=(x, 0.3, np.pi / 2), point=(x, 0.49), direction=(0, 1))
+
+
+def free(x: float, y: float, t: float = 0.0) -> CollisionExample:
+    """A free example heading +x through open space."""
+    return CollisionExample(time=t, pose=(x, y, 0.0), point=(x, y), direction=(1, 0), label=0)
+
+
+def experience() -> list[CollisionExample]:
+    bumps = [bump(x, t) for t, x in enumerate(np.linspace(0.45, 0.95, 6))]
+    frees = [free(x, y) for x in (0.3, 0.8, 1.3) for y in (0.9, 1.2)]
+    return bumps + frees
+
+
+def _same(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    return all(torch.equal(v, b.state_dict()[k]) for k, v in a.state_dict().items())
+
+
+def test_experience_patches_are_oriented_into_the_obstacle():
+    ex = [bump(0.6), free(0.8, 1.2)]
+    patches, labels = experience_patches(ex, room(), N)
+    c = N // 2
+    assert patches.shape == (2, N, N) and labels.tolist() == [1, 0]
+    assert patches[0, c, c] == 0.0 and patches[0, c + 1, c] == 1.0  # the block one cell ahead
+    assert patches[1, c, c] == 0.0 and patches[1, c + 1, c] == 0.0
+
+
+def test_fine_tune_returns_a_copy_and_leaves_the_original_untouched():
+    model = seeded_model("dilated_fcn_lenet", N, seed=0)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    new = fine_tune(model, experience(), room(), FAST)
+    assert new is not model
+    assert all(torch.equal(v, before[k]) for k, v in model.state_dict().items())
+    assert not _same(new, model)
+    assert not new.training
+
+
+def test_fine_tune_raises_the_collision_probability_at_the_bumps():
+    model = seeded_model("dilated_fcn_lenet", N, seed=0)
+    ex = experience()
+    patches, labels = experience_patches(ex, room(), N)
+    new = fine_tune(model, ex, room(), OnlineParams())
+    bumps = labels == 1
+    p0, p1 = classify_patches(model, patches), classify_patches(new, patches)
+    assert p1[bumps].mean() > p0[bumps].mean() + 0.1
+    assert p1[bumps].min() > 0.5
+
+
+def test_fine_tune_without_experience_is_an_unchanged_copy():
+    model = seeded_model("dilated_fcn_lenet", N, seed=0)
+    new = fine_tune(model, [], room(), FAST)
+    assert new is not model and _same(new, model)
+
+
+def test_sync_learner_hands_over_a_model_at_once_and_only_once():
+    learner = OnlineLearner(params=FAST, mode="sync")
+    assert learner.poll() is None
+    learner.submit(seeded_model("dilated_fcn_lenet", N), experience(), room())
+    assert isinstance(learner.poll(), torch.nn.Module)
+    assert learner.poll() is None and learner.updates == 1
+
+
+def test_background_learner_delivers_the_same_model_as_sync_after_wait():
+    model, ex, grid = seeded_model("dilated_fcn_lenet", N), experience(), room()
+    sync = OnlineLearner(params=FAST, mode="sync")
+    sync.submit(model, ex, grid)
+    background = OnlineLearner(params=FAST, mode="background")
+    background.submit(model, ex, grid)
+    background.wait(timeout=60)
+    got = background.poll()
+    assert got is not None and background.updates == 1
+    assert _same(got, sync.poll())
+
+
+def test_a_newer_submission_replaces_the_queued_one(monkeypatch):
+    gate, calls = threading.Event(), []
+
+    def gated(model, examples, grid, params):
+        calls.append(len(examples))
+        if len(calls) == 1:
+            gate.wait(timeout=60)  # hold the first job until the others are submitted
+        return f"tuned on {len(examples)}"
+
+    monkeypatch.setattr(online, "fine_tune", gated)
+    learner = OnlineLearner(params=FAST, mode="background")
+    ex, model, grid = experience(), object(), room()
+    for k in (1, 2, 3):
+        learner.submit(model, ex[:k], grid)
+    gate.set()
+    learner.wait(timeout=60)
+    assert calls == [1, 3]
+    assert learner.poll() == "tuned on 3" and learner.updates == 2
+
+
+def test_a_submission_after_the_work_is_done_starts_again(monkeypatch):
+    monkeypatch.setattr(online, "fine_tune", lambda m, e, g, p: len(e))
+    learner = OnlineLearner(mode="background")
+    learner.submit(None, [1], None)
+    learner.wait(timeout=60)
+    learner.submit(None, [1, 2], None)
+    learner.wait(timeout=60)
+    assert learner.poll() == 2 and learner.updates == 2
+
+
+def test_an_unknown_mode_is_refused():
+    with pytest.raises(ValueError, match="background"):
+        OnlineLearner(mode="later")
+
+
+# -- the learned layer learning online ----------------------------------------------------------
+
+
+def _online_layer(mode: str) -> LearnedLayer:
+    params = LearnedParams(online=True, online_mode=mode, online_steps=40, orientations=4)
+    layer = LearnedLayer(params, model=seeded_model("dilated_fcn_lenet", N))
+    layer.on_occupancy(room())
+    return layer
+
+
+def test_a_sync_online_layer_swaps_its_model_and_resegments_after_a_bump():
+    layer = _online_layer("sync")
+    first, probs = layer.model, layer.probabilities.copy()
+    layer.observe(free(0.8, 1.2))
+    assert layer.model is first and layer.segmentations == 1
+    layer.observe(bump(0.6))
+    assert layer.model is not first and layer.segmentations == 2
+    assert layer.learner.updates == 1 and len(layer.experience) == 2
+    assert not np.array_equal(layer.probabilities, probs, equal_nan=True)
+
+
+def test_a_background_online_layer_swaps_the_model_when_polled():
+    layer = _online_layer("background")
+    first = layer.model
+    layer.observe(bump(0.6))
+    layer.learner.wait(timeout=60)
+    assert layer.poll_model() is True
+    assert layer.model is not first and layer.segmentations == 2
+    assert layer.poll_model() is False
+
+
+def test_an_offline_layer_ignores_experience():
+    layer = LearnedLayer(LearnedParams(orientations=4), model=seeded_model("dilated_fcn_lenet", N))
+    layer.on_occupancy(room())
+    layer.observe(bump(0.6))
+    assert layer.learner is None and layer.experience == [] and layer.poll_model() is False
+    assert layer.segmentations == 1

@@ -1,0 +1,305 @@
+"""Learned-collision layer: probabilities to costs, segmentation of the map, windows, config."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import navstack.learning.segmentation as segmentation
+from navstack.config import build_costmap, config_from_dict, parse_yaml
+from navstack.costmap import (
+    FREE_SPACE,
+    LETHAL_OBSTACLE,
+    NO_INFORMATION,
+    Bounds,
+    LayeredCostmap,
+    bounds_to_window,
+    layer_class,
+    layer_registry,
+)
+from navstack.errors import CheckpointError, ConfigError
+from navstack.grid import GridInfo, OccupancyGrid
+from navstack.layers.learned import LearnedLayer, LearnedParams, probability_to_costs
+from navstack.layers.static import StaticLayer, StaticParams
+from navstack.learning.checkpoint import ModelConfig, save_checkpoint
+from navstack.learning.models import CollisionNet, build_model
+from navstack.learning.segmentation import influence_radius, segment_map
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+N = 20
+
+
+@pytest.fixture(autouse=True, scope="module")
+def torch_single_thread() -> Iterator[None]:
+    """Tiny convolutions run fastest on one thread."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def _blank(n: int = N) -> CollisionNet:
+    with torch.device("meta"):
+        model = build_model("dilated_fcn_lenet", n)
+    return model.to_empty(device="cpu")
+
+
+def random_model(seed: int = 0, n: int = N) -> CollisionNet:
+    """He-normal weights from a seeded numpy Generator (torch's global RNG untouched)."""
+    rng = np.random.default_rng(seed)
+    model = _blank(n)
+    state = {}
+    for name, t in model.state_dict().items():
+        scale = math.sqrt(2.0 / np.prod(t.shape[1:])) if t.dim() > 1 else 0.1
+        state[name] = torch.from_numpy(rng.normal(0.0, scale, tuple(t.shape)).astype(np.float32))
+    model.load_state_dict(state)
+    return model.eval()
+
+
+def centre_model(p_free: float, p_occupied: float, n: int = N) -> CollisionNet:
+    """A network whose collision probability is a known function of the pose's own cell:
+    ``p_free`` on a FREE cell, ``p_occupied`` on an OCCUPIED one (any heading)."""
+    model = _blank(n)
+    for p in model.parameters():
+        torch.nn.init.zeros_(p)
+    b = math.log(p_free / (1 - p_free))
+    a = math.log(p_occupied / (1 - p_occupied)) - b
+    with torch.no_grad():
+        model.conv1.weight[0, 0, 2, 2] = 1.0  # offset 2
+        model.conv2.weight[0, 0, 4, 4] = 1.0  # dilation 2: offset 8, so the patch centre n // 2
+        model.fc1.weight[0, 0, 0, 0] = 1.0
+        model.fc2.weight[0, 0, 0, 0] = 1.0
+        model.fc3.weight[1, 0, 0, 0] = a
+        model.fc3.bias[1] = b
+    return model.eval()
+
+
+def room(rows: int = 30, cols: int = 34) -> OccupancyGrid:
+    """Free room, walls, a block, an unknown strip and a cell between the thresholds."""
+    data = np.zeros((rows, cols), dtype=np.float32)
+    data[:, 0] = data[:, -1] = data[0, :] = 1.0
+    data[10:14, 8:20] = 1.0
+    data[-4:, :] = np.nan
+    data[5, 5] = 0.4  # neither free nor occupied: unknown to the network
+    return OccupancyGrid(GridInfo(0.05, cols, rows, -0.3, 0.2, 0.0), data)
+
+
+def cluttered(seed: int = 0, rows: int = 70, cols: int = 80) -> OccupancyGrid:
+    rng = np.random.default_rng(seed)
+    data = rng.choice(np.array([0.0, 1.0, np.nan], np.float32), (rows, cols), p=[0.75, 0.2, 0.05])
+    return OccupancyGrid(GridInfo(0.05, cols, rows, 1.0, -2.0, 0.0), data)
+
+
+def _layer(model: CollisionNet, **params) -> LearnedLayer:
+    return LearnedLayer(LearnedParams(**params), model=model)
+
+
+def _checkpoint(directory: Path, model: CollisionNet) -> Path:
+    return save_checkpoint(directory, model, ModelConfig.of_model(model, resolution=0.05))
+
+
+# -- probabilities to costs --------------------------------------------------------------------
+
+
+def test_probabilities_above_the_threshold_are_lethal_and_nan_has_no_information():
+    p = np.array([[0.0, 0.25, 0.5, 0.51, 1.0, np.nan]], dtype=np.float32)
+    costs = probability_to_costs(p, 0.5, graded=False)
+    assert costs.tolist() == [[FREE_SPACE, 0, 0, LETHAL_OBSTACLE, LETHAL_OBSTACLE, NO_INFORMATION]]
+
+
+def test_graded_costs_grow_with_the_probability_below_the_threshold():
+    p = np.array([[0.0, 0.25, 0.5, 0.51, np.nan]], dtype=np.float32)
+    costs = probability_to_costs(p, 0.5, graded=True)
+    assert costs.dtype == np.uint8
+    assert costs.tolist() == [[0, 126, 252, LETHAL_OBSTACLE, NO_INFORMATION]]
+
+
+# -- segmentation by the layer ---------------------------------------------------------------------
+
+
+def test_the_layer_marks_its_models_probabilities_as_costs_cell_by_cell():
+    grid = room()
+    layer = _layer(centre_model(0.3, 0.9), orientations=4, graded=True)
+    layer.on_occupancy(grid)
+    known = ~np.isnan(layer.probabilities)
+    occupied, free = grid.trinary() == 1.0, grid.trinary() == 0.0
+    np.testing.assert_allclose(layer.probabilities[occupied], 0.9, atol=1e-5)
+    np.testing.assert_allclose(layer.probabilities[free], 0.3, atol=1e-5)
+    assert np.array_equal(known, occupied | free)
+    assert (layer.costs[occupied] == LETHAL_OBSTACLE).all()
+    assert (layer.costs[free] == math.floor(0.3 / 0.5 * 252)).all()
+    assert (layer.costs[~known] == NO_INFORMATION).all()
+
+
+def test_without_grading_the_cells_below_the_threshold_are_free():
+    layer = _layer(centre_model(0.3, 0.9), orientations=4)
+    layer.on_occupancy(room())
+    assert set(np.unique(layer.costs).tolist()) == {FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION}
+
+
+@pytest.mark.parametrize("track_unknown", [True, False])
+def test_unknown_cells_keep_what_the_static_layer_says(track_unknown):
+    grid = room()
+    learned = _layer(centre_model(0.8, 0.9), orientations=4)  # every known cell lethal
+    static = StaticLayer(StaticParams(track_unknown_space=track_unknown))
+    costmap = LayeredCostmap(grid.info, [static, learned], occupancy=grid)
+    costmap.update()
+    unknown = grid.trinary() == 0.5
+    assert (costmap.costs[~unknown] == LETHAL_OBSTACLE).all()
+    want = NO_INFORMATION if track_unknown else FREE_SPACE
+    assert (costmap.costs[unknown] == want).all()
+
+
+def test_the_layer_equals_segment_map_at_eight_orientations():
+    grid, model = cluttered(), random_model(1)
+    layer = _layer(model)
+    layer.on_occupancy(grid)
+    want = segment_map(grid, model, 0.05, orientations=8).data
+    np.testing.assert_allclose(layer.probabilities, want, atol=1e-6)
+    assert layer.segmentations == 1
+
+
+def test_a_changed_map_is_resegmented_only_in_the_window_and_equals_a_full_segmentation(
+    monkeypatch,
+):
+    grid, model = cluttered(), random_model(2)
+    layer = _layer(model)
+    layer.on_occupancy(grid)
+    layer.update_bounds((0.0, 0.0, 0.0), Bounds.empty())  # forget the first full touch
+    windows = []
+    real = segmentation.segment_window
+
+    def spy(model, trinary, window, **kw):
+        windows.append(tuple(window))
+        return real(model, trinary, window, **kw)
+
+    monkeypatch.setattr(segmentation, "segment_window", spy)
+    data = grid.data.copy()
+    data[30:34, 40:43] = 1.0 - np.nan_to_num(data[30:34, 40:43], nan=1.0)
+    changed = OccupancyGrid(grid.info, data)
+    layer.on_occupancy(changed)
+
+    r = influence_radius(N, 8)
+    assert windows == [(30 - r, 34 + r, 40 - r, 43 + r)]
+    assert layer.segmentations == 2
+    full = segment_map(changed, model, 0.05, orientations=8).data
+    np.testing.assert_allclose(layer.probabilities, full, atol=1e-5)
+    touched = bounds_to_window(grid.info, layer.update_bounds((0, 0, 0), Bounds.empty()))
+    assert (touched.row0, touched.row1, touched.col0, touched.col1) == windows[0]
+
+
+def test_the_same_map_again_is_not_resegmented():
+    layer = _layer(random_model(0))
+    grid = cluttered()
+    layer.on_occupancy(grid)
+    layer.on_occupancy(OccupancyGrid(grid.info, grid.data.copy()))
+    assert layer.segmentations == 1
+
+
+def test_a_map_on_a_new_grid_is_segmented_whole():
+    layer = _layer(random_model(0))
+    layer.on_occupancy(cluttered(rows=40, cols=40))
+    bigger = cluttered(seed=1, rows=50, cols=45)
+    layer.on_occupancy(bigger)
+    assert layer.probabilities.shape == (50, 45)
+    np.testing.assert_allclose(
+        layer.probabilities, segment_map(bigger, layer.model, 0.05).data, atol=1e-6
+    )
+
+
+def test_set_model_resegments_the_map_with_the_new_network():
+    grid = room()
+    layer = _layer(centre_model(0.3, 0.9), orientations=4)
+    layer.on_occupancy(grid)
+    layer.update_bounds((0.0, 0.0, 0.0), Bounds.empty())
+    layer.set_model(centre_model(0.6, 0.9))
+    free = grid.trinary() == 0.0
+    assert layer.segmentations == 2
+    np.testing.assert_allclose(layer.probabilities[free], 0.6, atol=1e-5)
+    assert (layer.costs[free] == LETHAL_OBSTACLE).all()
+    assert layer.update_bounds((0, 0, 0), Bounds.empty()) == Bounds.of_info(grid.info)
+
+
+def test_set_model_before_a_map_only_swaps_the_network():
+    layer = _layer(centre_model(0.3, 0.9))
+    new = centre_model(0.6, 0.9)
+    layer.set_model(new)
+    assert layer.model is new and layer.segmentations == 0 and layer.costs is None
+
+
+# -- checkpoints, config, registry -------------------------------------------------------------
+
+
+def test_the_layer_loads_its_model_from_the_checkpoint_directory(tmp_path):
+    ckpt = _checkpoint(tmp_path / "ckpt", random_model(3))
+    layer = LearnedLayer(LearnedParams(model=str(ckpt)))
+    assert layer.model.input_size == N
+    for k, v in random_model(3).state_dict().items():
+        assert torch.equal(layer.model.state_dict()[k], v)
+
+
+def test_a_bad_model_path_is_a_checkpoint_error_naming_the_file(tmp_path):
+    missing = tmp_path / "no_such_model"
+    layer = LearnedLayer(LearnedParams(model=str(missing)))
+    with pytest.raises(CheckpointError, match="no_such_model"):
+        layer.on_occupancy(room())
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "config.yml").write_text("input_size: 20\nmodel_type: dilated_fcn_lenet\n")
+    (broken / "model.pkl").write_bytes(b"not a torch file")
+    with pytest.raises(CheckpointError, match=r"broken[/\\]model\.pkl"):
+        _ = LearnedLayer(LearnedParams(model=str(broken))).model
+
+
+def _learned_config(model: str | None) -> dict:
+    data = parse_yaml((CONFIGS / "learned.yaml").read_text(), "learned.yaml")
+    for plugin in data["costmap"]["plugins"]:
+        if plugin["type"] == "learned":
+            plugin["model"] = model
+    return data
+
+
+def test_the_learned_config_builds_the_costmap_with_the_layer_in_order(tmp_path):
+    ckpt = _checkpoint(tmp_path / "ckpt", random_model(4))
+    config = config_from_dict(_learned_config(str(ckpt)), "learned.yaml")
+    grid = room()
+    costmap = build_costmap(config, grid)
+    assert [layer.type_name for layer in costmap.layers] == [
+        "static",
+        "learned",
+        "bumper",
+        "inflation",
+    ]
+    learned = costmap.layer("learned_layer")
+    assert isinstance(learned, LearnedLayer)
+    assert (learned.params.threshold, learned.params.orientations) == (0.5, 8)
+    assert learned.probabilities.shape == grid.info.shape and learned.segmentations == 1
+    costmap.update()
+    assert (costmap.costs[learned.costs == LETHAL_OBSTACLE] >= LETHAL_OBSTACLE).all()
+
+
+def test_the_learned_config_with_a_bad_model_fails_when_the_costmap_is_built(tmp_path):
+    config = config_from_dict(_learned_config(str(tmp_path / "gone")), "learned.yaml")
+    with pytest.raises(CheckpointError, match="gone"):
+        build_costmap(config, room())
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("threshold", 0.0), ("threshold", 1.5), ("orientations", 0), ("online_mode", "later")],
+)
+def test_bad_learned_parameters_are_config_errors(key, value):
+    data = _learned_config(None)
+    data["costmap"]["plugins"][1][key] = value
+    with pytest.raises(ConfigError, match=key):
+        config_from_dict(data, "learned.yaml")
+
+
+def test_the_learned_layer_is_registered_as_an_entry_point():
+    assert layer_registry()["learned"].value == "navstack.layers.learned:LearnedLayer"
+    assert layer_class("learned") is LearnedLayer
