@@ -23,7 +23,6 @@ import difflib
 import io
 import math
 import os
-import tempfile
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ import yaml
 from PIL import Image, UnidentifiedImageError
 
 from navstack.errors import MapFormatError
+from navstack.fileio import write_temp
 from navstack.grid import GridInfo, OccupancyGrid
 
 MapMode = Literal["trinary", "scale", "raw"]
@@ -339,20 +339,6 @@ def _png_bytes(img: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _atomic_write(path: Path, payload: bytes) -> Path:
-    """Write payload to a temp file beside path; return the temp path (caller replaces)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return Path(tmp)
-
-
 def save_map(
     grid: OccupancyGrid,
     yaml_path: str | os.PathLike[str],
@@ -419,8 +405,8 @@ def save_map(
     yaml_path.parent.mkdir(parents=True, exist_ok=True)
     tmps: list[Path] = []
     try:
-        tmps.append(_atomic_write(image_path, payload))
-        tmps.append(_atomic_write(yaml_path, text.encode("utf-8")))
+        tmps.append(write_temp(image_path, payload))
+        tmps.append(write_temp(yaml_path, text.encode("utf-8")))
         os.replace(tmps[0], image_path)
         os.replace(tmps[1], yaml_path)
     finally:

@@ -38,13 +38,13 @@ from pathlib import Path
 import numpy as np
 
 from navstack.errors import ConfigError, NavstackError
+from navstack.fileio import atomic_write
 from navstack.learning.dataset import (
     FORMAT,
     MANIFEST,
     MAP_NAME,
     TABLE_CSV,
     TABLE_NPZ,
-    atomic_write,
     dumps_json,
     npz_bytes,
     write_table,

@@ -13,7 +13,14 @@ import numpy as np
 
 from navstack.config import load_config
 from sims.robot import RobotSpec
-from sims.scenario import format_table, load_scenario, resolve_map, resolve_world, run_once
+from sims.scenario import (
+    format_table,
+    load_scenario,
+    resolve_map,
+    resolve_world,
+    run_once,
+    summarize,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -53,16 +60,10 @@ def run_demo(
         results[path.stem] = (rec, probs)
     for name, (rec, _) in results.items():
         print(f"{name}:")
-        print(format_table([rec], _summary([rec])))
+        print(format_table([rec], summarize([rec])))
     render_demo(world, occupancy, results, out / "fig1_demo.png", robot)
     print(f"wrote {out / 'fig1_demo.png'}")
     return {name: rec for name, (rec, _) in results.items()}
-
-
-def _summary(records) -> dict:
-    from sims.scenario import summarize
-
-    return summarize(records)
 
 
 def render_demo(world, occupancy, results: dict, path: Path, robot: RobotSpec) -> None:
@@ -72,21 +73,13 @@ def render_demo(world, occupancy, results: dict, path: Path, robot: RobotSpec) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sims.render import draw_parts, extent, occupancy_image
+    from sims.render import draw_map, extent
 
     ext = extent(occupancy.info)
     fig, axes = plt.subplots(1, len(results), figsize=(6.5 * len(results), 5.6))
     axes = np.atleast_1d(axes)
     for ax, (name, (rec, probs)) in zip(axes, results.items(), strict=True):
-        ax.imshow(
-            occupancy_image(occupancy),
-            cmap="gray",
-            vmin=0,
-            vmax=1,
-            origin="lower",
-            extent=ext,
-            interpolation="nearest",
-        )
+        draw_map(ax, world, occupancy, robot)
         if probs is not None:
             ax.imshow(
                 np.ma.masked_less(np.nan_to_num(probs, nan=0.0), 0.5),
@@ -98,7 +91,6 @@ def render_demo(world, occupancy, results: dict, path: Path, robot: RobotSpec) -
                 alpha=0.6,
                 interpolation="nearest",
             )
-        draw_parts(ax, world, robot)
         tr = rec.trajectory
         ax.plot(tr[:, 0], tr[:, 1], "-", color="#2ca02c", lw=2.2, label="driven")
         ax.plot(*rec.start[:2], "o", color="#2ca02c", ms=8)

@@ -104,7 +104,8 @@ def render_world(
     plt.close(fig)
 
 
-def _run_axes(ax, world: World, occupancy: OccupancyGrid, robot: RobotSpec) -> None:
+def draw_map(ax, world: World, occupancy: OccupancyGrid, robot: RobotSpec) -> None:
+    """The occupancy map with the true footprints drawn over it."""
     ax.imshow(
         occupancy_image(occupancy),
         cmap="gray",
@@ -121,7 +122,7 @@ def _run_axes(ax, world: World, occupancy: OccupancyGrid, robot: RobotSpec) -> N
 def render_run(world: World, occupancy: OccupancyGrid, rec, path, robot: RobotSpec = RobotSpec()):
     """One run: map, true footprints, global path, driven trajectory and bump points."""
     fig, ax = plt.subplots(figsize=(7, 7 * world.height / max(world.width, 1e-9) + 0.6))
-    _run_axes(ax, world, occupancy, robot)
+    draw_map(ax, world, occupancy, robot)
     if len(rec.global_path):
         ax.plot(
             rec.global_path[:, 0],
@@ -154,7 +155,7 @@ def render_run_animation(world, occupancy, rec, path, robot: RobotSpec = RobotSp
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     fig, ax = plt.subplots(figsize=(6, 6 * world.height / max(world.width, 1e-9) + 0.4))
-    _run_axes(ax, world, occupancy, robot)
+    draw_map(ax, world, occupancy, robot)
     (trail,) = ax.plot([], [], "-", color="#2ca02c", lw=2)
     (plan,) = ax.plot([], [], "--", color="#1f77b4", lw=1)
     (hits,) = ax.plot([], [], "x", color="#d62728", ms=9, mew=2)

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +17,7 @@ from navstack.costmap import (
     Layer,
 )
 from navstack.errors import ConfigError, MapFormatError
+from navstack.fileio import atomic_write
 from navstack.grid import GridInfo
 
 #: Version of the JSON file written by :meth:`BumperLayer.save`.
@@ -138,15 +137,7 @@ class BumperLayer(Layer):
         """Write the marks as JSON ``{version, radius, points}``, atomically (temp + rename)."""
         path = Path(path)
         data = {"version": FILE_VERSION, "radius": self._radius, "points": self._points}
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                json.dump(data, f, indent=1)
-                f.write("\n")
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write(path, json.dumps(data, indent=1) + "\n")
 
     def load(self, path: str | Path, *, missing_ok: bool = False) -> Bounds:
         """Replace the marks (and radius) with those saved at ``path``; return changed bounds.

@@ -29,6 +29,7 @@ import torch
 import yaml
 
 from navstack.errors import CheckpointError, ConfigError
+from navstack.fileio import atomic_write
 from navstack.learning.models import (
     MODEL_TYPES,
     CollisionNet,
@@ -243,19 +244,6 @@ def load_checkpoint(
     return model, config
 
 
-def _atomic_bytes(path: Path, payload: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_checkpoint(
     directory: str | os.PathLike[str],
     model: CollisionNet,
@@ -292,8 +280,8 @@ def save_checkpoint(
     weights = buf.getvalue()
 
     if root.is_dir():
-        _atomic_bytes(root / WEIGHTS_FILE, weights)
-        _atomic_bytes(root / CONFIG_FILE, cfg_bytes)
+        atomic_write(root / WEIGHTS_FILE, weights)
+        atomic_write(root / CONFIG_FILE, cfg_bytes)
         return root
     if root.exists():
         raise CheckpointError(f"{root}: exists and is not a directory")

@@ -25,7 +25,6 @@ import io
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from navstack.errors import NavstackError
+from navstack.fileio import atomic_write
 from navstack.grid import OccupancyGrid
 from navstack.mapio import load_map, save_map
 
@@ -50,22 +50,6 @@ COLLISION_LABEL = 1
 
 
 # ---------------------------------------------------------------------------------- files
-
-
-def atomic_write(path: str | os.PathLike[str], payload: bytes | str) -> None:
-    """Write ``payload`` to ``path`` through a temp file and ``os.replace``: all or nothing."""
-    path = Path(path)
-    data = payload.encode("utf-8") if isinstance(payload, str) else payload
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
 
 
 def dumps_json(doc: Mapping) -> str:
