@@ -387,11 +387,10 @@ def run_scenario(
     run_seeds = [int(s.generate_state(1)[0]) for s in run_seq.spawn(runs)]
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    experience = ExperienceStore(out / "experience.jsonl" if out is not None else None)
-    if out is not None and len(experience):
-        experience = ExperienceStore(None)  # a rerun into the same folder starts afresh
-        (out / "experience.jsonl").unlink()
-        experience = ExperienceStore(out / "experience.jsonl")
+    store = out / "experience.jsonl" if out is not None else None
+    if store is not None:
+        store.unlink(missing_ok=True)  # a rerun into the same folder starts afresh
+    experience = ExperienceStore(store)
     records: list[RunRecord] = []
     bumper_points: np.ndarray | None = None
     learned_state: dict | None = None
