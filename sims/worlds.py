@@ -123,6 +123,9 @@ SPLIT_COUNTS = {
     "new": {"office": 1, "kitchen": 1, "living_room": 1, "bedroom": 1, "bathroom": 1},
 }
 NAMED_WORLDS = ("fig1_office",)
+#: Start pose and goal of the Fig. 1 scenario, either side of the middle table.
+FIG1_START = (1.5, 4.5, 0.0)
+FIG1_GOAL = (7.5, 4.5)
 
 
 def split_worlds(split: str) -> list[tuple[str, int]]:
@@ -485,7 +488,7 @@ def fig1_office() -> World:
     from sims.geometry import box, cylinder
 
     rng = np.random.default_rng(np.random.SeedSequence([1, 0xF161]))
-    W, H, t, z = 9.0, 7.0, WALL_THICKNESS, WALL_HEIGHT
+    W, H, t, z = 9.0, 9.0, WALL_THICKNESS, WALL_HEIGHT
     walls = [
         box("wall_south", W / 2, t / 2, W, t, 0, z),
         box("wall_north", W / 2, H - t / 2, W, t, 0, z),
@@ -511,7 +514,8 @@ def fig1_office() -> World:
     # Three tables end to end along y at x = 4.5: the straight line from start to goal
     # passes under the middle one, between its legs.
     tables = []
-    for yc in (2.0, 3.6, 5.2):
+    # The row leaves 1.7 m at either end, so a robot that knows the tops can go around.
+    for yc in (FIG1_START[1] - 1.6, FIG1_START[1], FIG1_START[1] + 1.6):
         built = meeting_table()
         placer.try_place("table", built, (4.5, yc, np.pi / 2), gap=0.0)
         tables.append((placer.items[-1], built))
@@ -536,5 +540,5 @@ def fig1_office() -> World:
         height=H,
         walls=walls,
         items=placer.items,
-        free_point=(1.5, 3.6),
+        free_point=FIG1_START[:2],
     )

@@ -86,7 +86,7 @@ def middle_table(fig1):
     """(top polygon (4, 2), leg centres (4, 2), leg radius) of the table between start and goal."""
     _, _, world, _ = fig1
     table = min(
-        (it for it in world.items if it.type == "table"), key=lambda it: abs(it.pose[1] - 3.6)
+        (it for it in world.items if it.type == "table"), key=lambda it: abs(it.pose[1] - 4.2)
     )
     top = next(p for p in table.parts if p.name == "top")
     legs = [p for p in table.parts if p.name.startswith("leg")]

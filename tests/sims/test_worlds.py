@@ -220,7 +220,7 @@ def test_generated_room_has_a_partition_with_a_doorway_between_both_sides(
 def test_fig1_office_has_a_row_of_tables_whose_tops_block_the_straight_line_unseen() -> None:
     w = fig1_office()
     assert sum(it.type == "table" for it in w.items) >= 3
-    (x0, y), (x1, _) = (1.5, 3.6), (7.5, 3.6)
+    (x0, y), (x1, _) = (1.5, 4.2), (7.5, 4.2)
     segment = box("segment", (x0 + x1) / 2, y, x1 - x0, 1e-3, 0.0, 1.0)
     tops = [p for it in w.items if it.type == "table" for p in it.parts if p.name == "top"]
     assert any(convex_overlap(segment, top) for top in tops)

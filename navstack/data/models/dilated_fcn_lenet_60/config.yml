@@ -1,0 +1,14 @@
+input_size: 60
+model_type: dilated_fcn_lenet
+resolution: 0.05
+train_epochs: 10
+train_batch_size: 32
+train_lr: 0.025
+train_lr_decay: 0.5
+train_collision_weight: 2.0
+train_momentum: 0.0
+train_seed: 0
+train_bf16: true
+train_threads: 0
+train_examples: 200000
+train_positives: 50954
