@@ -1,14 +1,22 @@
 """Learning while operating: collisions per run and AP over repeated runs in a held-out world.
 
-    python experiments/online_learning.py [--world office:300] [--runs 10] [--model DIR]
+    python experiments/online_learning.py [--world fig1_office] [--runs 10] [--model DIR]
+    python experiments/online_learning.py --weak          # the recorded experiment
 
-The robot runs ``--runs`` navigations between seeded start/goal pairs in a world of the
-held-out "new environment" split, with the learned layer in ``online: true`` (sync mode, so
+The robot runs ``--runs`` navigations in a held-out world (by default the Fig. 1 office, in no
+split, between its start and goal; or ``category:seed`` with seeded start/goal pairs), with
+the learned layer in ``online: true`` (sync mode, so
 the experiment is reproducible): every bump fine-tunes the network, which is swapped in and
 re-segments the map; the model carries over from run to run. The bumper layer is NOT kept
 between runs, so what carries over is what the network learned. The same pairs are run with
 the model frozen (``online: false``) as the baseline. After each run the current network's
 AP on that world (against its ground truth) is printed.
+
+With the bundled model the robot rarely bumps in held-out worlds, so there is little to learn.
+``--weak`` starts instead from a network trained only on bedrooms and bathrooms (20,000
+examples, 2 epochs, collected and trained by this script in about two minutes): it has never
+seen a table, like a robot moved to a new kind of room, and has to learn the office's tables
+from its own bumps.
 
 Writes experiments/results/online_learning.{json,md,png}.
 """
@@ -89,27 +97,59 @@ def series(world, grid, gt, config, pairs, *, label: str) -> list[dict]:
     return rows
 
 
+def weak_model(out: Path) -> Path:
+    """A network that has never seen a table: bedrooms and bathrooms of the training split."""
+    from navstack.learning.dataset import load_dataset
+    from navstack.learning.training import TrainParams, train_to_directory
+    from sims.collection import collect
+    from sims.worlds import split_worlds
+
+    data = out / "weak_data"
+    worlds = [(c, s) for c, s in split_worlds("train") if c in ("bedroom", "bathroom")]
+    if not (data / "manifest.json").exists():
+        collect(
+            "train", data, 20_000, workers=2, seed=0, overwrite=True, worlds=worlds, progress=False
+        )
+    model_dir = out / "weak_model"
+    if not (model_dir / "model.pkl").exists():
+        train_to_directory(
+            load_dataset(data), model_dir, params=TrainParams(epochs=2), progress=False
+        )
+    return model_dir
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--world", default="office:300", help="category:seed of a held-out world")
+    ap.add_argument("--world", default="fig1_office", help="fig1_office or category:seed")
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--model", default=str(BUNDLED_MODEL))
     ap.add_argument("--config", default=str(ROOT / "configs" / "learned.yaml"))
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--out", default=str(ROOT / "experiments" / "results" / "online_learning"))
+    ap.add_argument("--weak", action="store_true", help="start from a network without tables")
+    ap.add_argument("--work", default="out/online_learning", help="folder for the weak model")
     args = ap.parse_args()
-    cat, seed = args.world.split(":")
-    world = generate_world(cat, int(seed))
+    if args.weak:
+        args.model = str(weak_model(Path(args.work)))
+    if args.world == "fig1_office":
+        from sims.worlds import FIG1_GOAL, FIG1_START
+
+        world = generate_world("fig1_office", 0)
+        pairs = [(FIG1_START, FIG1_GOAL)] * args.runs
+    else:
+        cat, seed = args.world.split(":")
+        world = generate_world(cat, int(seed))
+        rng = np.random.default_rng(args.seed)
+        pairs = [
+            sample_start_goal(world, RobotSpec(), rng, SamplerSpec(min_distance=3.0))
+            for _ in range(args.runs)
+        ]
     grid = explore_world(world, seed=world.seed)
     gt = collision_labels(world, grid.info)
-    rng = np.random.default_rng(args.seed)
-    pairs = [
-        sample_start_goal(world, RobotSpec(), rng, SamplerSpec(min_distance=3.0))
-        for _ in range(args.runs)
-    ]
     base = load_config(args.config)
     model, _ = load_checkpoint(args.model)
-    print(f"{world.name}: initial AP {100 * world_ap(model, grid, gt)['ap']:.1f}")
+    initial = world_ap(model, grid, gt)
+    print(f"{world.name}: initial AP {100 * initial['ap']:.1f}")
     frozen = series(world, grid, gt, with_online(base, False, args.model), pairs, label="frozen")
     online = series(world, grid, gt, with_online(base, True, args.model), pairs, label="online")
     half = args.runs // 2
@@ -126,6 +166,7 @@ def main() -> None:
             "frozen": sum(r["collisions"] for r in frozen[half:]),
             "online": sum(r["collisions"] for r in online[half:]),
         },
+        "ap_initial": initial["ap"],
         "ap_first": online[0]["ap"],
         "ap_last": online[-1]["ap"],
     }
@@ -135,7 +176,9 @@ def main() -> None:
     lines = [
         f"# Learning while operating in {world.name}",
         "",
-        "| run | collisions (frozen) | collisions (online) | AP online |",
+        f"AP of the starting network on {world.name}: {100 * initial['ap']:.1f}",
+        "",
+        "| run | collisions (frozen) | collisions (online) | AP online (after the run) |",
         "|---:|---:|---:|---:|",
     ]
     for f, o in zip(frozen, online, strict=True):
@@ -144,7 +187,8 @@ def main() -> None:
         )
     lines.append("")
     lines.append(
-        f"command: `python experiments/online_learning.py --world {args.world} --runs {args.runs}`"
+        f"command: `python experiments/online_learning.py --world {args.world} --runs {args.runs}"
+        + (" --weak`" if args.weak else "`")
     )
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     import matplotlib
