@@ -14,12 +14,10 @@ import numpy as np
 from navstack.config import load_config
 from sims.robot import RobotSpec
 from sims.scenario import (
-    format_table,
     load_scenario,
     resolve_map,
     resolve_world,
     run_once,
-    summarize,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -58,9 +56,13 @@ def run_demo(
         learned = nav.learned_layers
         probs = learned[0].probabilities if learned else None
         results[path.stem] = (rec, probs)
+    head = f"{'config':<10} {'outcome':<9} {'reason':<22} {'collisions':>10} {'time_s':>7}"
+    print(head)
+    print("-" * len(head))
     for name, (rec, _) in results.items():
-        print(f"{name}:")
-        print(format_table([rec], summarize([rec])))
+        print(
+            f"{name:<10} {rec.outcome:<9} {rec.reason:<22} {rec.collisions:>10} {rec.time_s:>7.1f}"
+        )
     render_demo(world, occupancy, results, out / "fig1_demo.png", robot)
     print(f"wrote {out / 'fig1_demo.png'}")
     return {name: rec for name, (rec, _) in results.items()}
