@@ -7,12 +7,10 @@ the whole pipeline takes seconds.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 import yaml
 from PIL import Image
 
@@ -32,14 +30,6 @@ TEST_WORLDS = [("bathroom", 200)]
 def cli(*args: object) -> int:
     """``navstack ARGS...`` in-process; paths and numbers may be passed as they are."""
     return main([str(a) for a in args])
-
-
-@pytest.fixture(autouse=True, scope="module")
-def torch_single_thread() -> Iterator[None]:
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -32,15 +31,6 @@ from navstack.learning.segmentation import influence_radius, segment_map
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 N = 20
-
-
-@pytest.fixture(autouse=True, scope="module")
-def torch_single_thread() -> Iterator[None]:
-    """Tiny convolutions run fastest on one thread."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def _blank(n: int = N) -> CollisionNet:

@@ -4,23 +4,11 @@ Imported by the test modules beside it (pytest puts this directory on sys.path).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
-import pytest
 import torch
 
 from navstack.grid import GridInfo
 from navstack.learning.models import CollisionNet, build_model
-
-
-@pytest.fixture(autouse=True, scope="module")
-def torch_single_thread() -> Iterator[None]:
-    """Tiny convolutions run fastest on one thread (and do not stall on a busy CI box)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def seeded_model(model_type: str, n: int, seed: int = 0, gain: float = 1.0) -> CollisionNet:

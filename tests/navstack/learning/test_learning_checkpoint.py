@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from learning_helpers import random_trinary, seeded_model, torch_single_thread  # noqa: F401
+from learning_helpers import random_trinary, seeded_model
 
 from navstack.errors import CheckpointError
 from navstack.learning.checkpoint import ModelConfig, load_checkpoint, save_checkpoint

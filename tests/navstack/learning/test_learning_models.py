@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from learning_helpers import seeded_model, torch_single_thread  # noqa: F401
+from learning_helpers import seeded_model
 
 from navstack.errors import ConfigError
 from navstack.learning.models import (

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from learning_helpers import offset_info, random_trinary, torch_single_thread  # noqa: F401
+from learning_helpers import offset_info, random_trinary
 
 from navstack.grid import UNKNOWN, GridInfo
 from navstack.learning.patches import extract_patches

@@ -7,13 +7,12 @@ import math
 import numpy as np
 import pytest
 import torch
-from learning_helpers import (  # noqa: F401
+from learning_helpers import (
     cell_poses,
     offset_info,
     random_trinary,
     room_trinary,
     seeded_model,
-    torch_single_thread,
 )
 
 from navstack.costmap import CellWindow

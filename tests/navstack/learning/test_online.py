@@ -7,7 +7,7 @@ import threading
 import numpy as np
 import pytest
 import torch
-from learning_helpers import seeded_model, torch_single_thread  # noqa: F401
+from learning_helpers import seeded_model
 
 import navstack.learning.online as online
 from navstack.experience import CollisionExample

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from learning_helpers import torch_single_thread  # noqa: F401
 
 from navstack.errors import ConfigError
 from navstack.grid import GridInfo, OccupancyGrid
