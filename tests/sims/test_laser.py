@@ -6,36 +6,16 @@ import math
 
 import numpy as np
 import pytest
+from world_helpers import place, room_walls, table
 
-from sims.geometry import box, cylinder, transform
+from sims.geometry import box, cylinder
 from sims.laser import Laser, Scan, beam_angles, cast_numpy, cast_pymunk
 from sims.physics import Simulator
 from sims.robot import LaserSpec, RobotSpec
-from sims.worlds import Item, World
+from sims.worlds import World
 
 R = RobotSpec().radius
 EXACT = LaserSpec(noise_std=0.0)
-
-
-def _room(width: float, height: float) -> list:
-    return [
-        box("wall_s", width / 2, -0.05, width + 0.2, 0.1, 0.0, 2.5),
-        box("wall_n", width / 2, height + 0.05, width + 0.2, 0.1, 0.0, 2.5),
-        box("wall_w", -0.05, height / 2, 0.1, height, 0.0, 2.5),
-        box("wall_e", width + 0.05, height / 2, 0.1, height, 0.0, 2.5),
-    ]
-
-
-def _item(kind: str, pose: tuple[float, float, float], local: list) -> Item:
-    return Item(kind, pose, [transform(p, *pose) for p in local])
-
-
-def _table(x: float, y: float, theta: float = 0.0) -> Item:
-    legs = [
-        cylinder(f"table/leg{i}", sx * 0.55, sy * 0.35, 0.02, 0.0, 0.72)
-        for i, (sx, sy) in enumerate([(-1, -1), (1, -1), (1, 1), (-1, 1)])
-    ]
-    return _item("table", (x, y, theta), [*legs, box("table/top", 0, 0, 1.2, 0.8, 0.72, 0.75)])
 
 
 def _furnished(seed: int = 0, n: int = 30) -> World:
@@ -45,13 +25,13 @@ def _furnished(seed: int = 0, n: int = 30) -> World:
     for i in range(n):
         pose = (rng.uniform(0.5, 9.5), rng.uniform(0.5, 7.5), rng.uniform(-math.pi, math.pi))
         if i % 3 == 0:
-            items.append(_table(*pose))
+            items.append(table(*pose))
         elif i % 3 == 1:
             sx, sy = rng.uniform(0.2, 1.2, size=2)
-            items.append(_item("cabinet", pose, [box(f"cab{i}", 0, 0, sx, sy, 0.0, 1.0)]))
+            items.append(place("cabinet", pose, [box(f"cab{i}", 0, 0, sx, sy, 0.0, 1.0)]))
         else:
-            items.append(_item("stool", pose, [cylinder(f"stool{i}", 0, 0, 0.15, 0.0, 0.6)]))
-    return World("furnished", "office", seed, 10.0, 8.0, _room(10.0, 8.0), items, (1.0, 1.0))
+            items.append(place("stool", pose, [cylinder(f"stool{i}", 0, 0, 0.15, 0.0, 0.6)]))
+    return World("furnished", "office", seed, 10.0, 8.0, room_walls(10.0, 8.0), items, (1.0, 1.0))
 
 
 def _laser(spec: LaserSpec = EXACT, method: str = "numpy", seed: int = 0) -> Laser:
@@ -76,7 +56,7 @@ def test_numpy_ray_cast_agrees_with_pymunk_segment_queries_within_a_micrometre()
 
 
 def test_scan_has_541_beams_over_270_degrees_relative_to_the_heading() -> None:
-    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, _room(4.0, 4.0), [], (2.0, 2.0)))
+    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, room_walls(4.0, 4.0), [], (2.0, 2.0)))
     sim.set_pose(2.0, 2.0, 0.7)
     scan = _laser().scan(sim)
     assert isinstance(scan, Scan)
@@ -89,7 +69,7 @@ def test_scan_has_541_beams_over_270_degrees_relative_to_the_heading() -> None:
 
 
 def test_beam_straight_ahead_reads_the_distance_to_the_wall() -> None:
-    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, _room(4.0, 4.0), [], (2.0, 2.0)))
+    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, room_walls(4.0, 4.0), [], (2.0, 2.0)))
     laser = _laser()
     scan = laser.scan(sim, (1.0, 2.0, 0.0))
     assert scan.ranges[_beam(0.0)] == pytest.approx(3.0, abs=1e-6)
@@ -111,7 +91,7 @@ def test_beams_with_no_return_read_inf_and_are_not_hits() -> None:
 
 
 def test_a_wall_beyond_range_max_is_no_return() -> None:
-    world = World("r", "office", 0, 14.0, 4.0, _room(14.0, 4.0), [], (1.0, 2.0))
+    world = World("r", "office", 0, 14.0, 4.0, room_walls(14.0, 4.0), [], (1.0, 2.0))
     scan = _laser().scan(Simulator(world=world), (1.0, 2.0, 0.0))
     assert not scan.hit[_beam(0.0)]  # east wall 13 m away
     assert scan.hit[_beam(math.radians(135))]  # west wall 1.4 m away, edge of the view
@@ -119,8 +99,10 @@ def test_a_wall_beyond_range_max_is_no_return() -> None:
 
 def test_laser_sees_table_legs_but_not_the_top_or_glass() -> None:
     glass = box("glass", 3.0, 1.0, 0.02, 1.0, 0.0, 2.0, transparent=True)
-    items = [_table(3.0, 3.0), _item("partition", (0, 0, 0), [glass])]
-    sim = Simulator(world=World("r", "office", 0, 6.0, 4.0, _room(6.0, 4.0), items, (1.0, 1.0)))
+    items = [table(3.0, 3.0), place("partition", (0, 0, 0), [glass])]
+    sim = Simulator(
+        world=World("r", "office", 0, 6.0, 4.0, room_walls(6.0, 4.0), items, (1.0, 1.0))
+    )
     laser = _laser()
     between_legs = laser.scan(sim, (1.0, 3.0, 0.0)).ranges[_beam(0.0)]
     assert between_legs == pytest.approx(5.0, abs=1e-6)  # through the top to the east wall
@@ -131,7 +113,7 @@ def test_laser_sees_table_legs_but_not_the_top_or_glass() -> None:
 
 
 def test_laser_ignores_the_robots_own_shape() -> None:
-    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, _room(4.0, 4.0), [], (2.0, 2.0)))
+    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, room_walls(4.0, 4.0), [], (2.0, 2.0)))
     for method in ("numpy", "pymunk"):
         scan = _laser(method=method).scan(sim)
         assert np.all(scan.hit)
@@ -139,7 +121,7 @@ def test_laser_ignores_the_robots_own_shape() -> None:
 
 
 def test_noise_is_gaussian_on_hits_and_reproducible_from_the_seed() -> None:
-    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, _room(4.0, 4.0), [], (2.0, 2.0)))
+    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, room_walls(4.0, 4.0), [], (2.0, 2.0)))
     spec = LaserSpec(noise_std=0.02)
     exact = _laser().scan(sim).ranges.astype(np.float64)
     scans = [_laser(spec, seed=7).scan(sim) for _ in range(2)]
@@ -153,8 +135,8 @@ def test_noise_is_gaussian_on_hits_and_reproducible_from_the_seed() -> None:
 
 def test_noisy_ranges_are_clipped_to_range_min() -> None:
     post = cylinder("post", 2.0 + 0.06, 2.0, 0.05, 0.0, 1.0)
-    world = World("r", "office", 0, 4.0, 4.0, _room(4.0, 4.0), [], (2.0, 2.0))
-    world.items.append(_item("post", (0, 0, 0), [post]))
+    world = World("r", "office", 0, 4.0, 4.0, room_walls(4.0, 4.0), [], (2.0, 2.0))
+    world.items.append(place("post", (0, 0, 0), [post]))
     spec = LaserSpec(noise_std=0.5)
     scan = _laser(spec).scan(Simulator(world=world), (2.0, 2.0, 0.0))
     assert scan.ranges[scan.hit].min() >= spec.range_min
@@ -163,8 +145,8 @@ def test_noisy_ranges_are_clipped_to_range_min() -> None:
 
 def test_a_laser_inside_a_visible_part_reads_range_min_on_every_beam() -> None:
     block = box("block", 2.0, 2.0, 1.0, 1.0, 0.0, 1.0)
-    world = World("r", "office", 0, 4.0, 4.0, _room(4.0, 4.0), [], (0.5, 0.5))
-    world.items.append(_item("block", (0, 0, 0), [block]))
+    world = World("r", "office", 0, 4.0, 4.0, room_walls(4.0, 4.0), [], (0.5, 0.5))
+    world.items.append(place("block", (0, 0, 0), [block]))
     sim = Simulator(world=world)
     for method in ("numpy", "pymunk"):
         scan = _laser(method=method).scan(sim, (2.1, 1.9, 0.3))
@@ -173,7 +155,7 @@ def test_a_laser_inside_a_visible_part_reads_range_min_on_every_beam() -> None:
 
 
 def test_hit_points_lie_on_the_walls() -> None:
-    sim = Simulator(world=World("r", "office", 0, 4.0, 3.0, _room(4.0, 3.0), [], (1.0, 1.0)))
+    sim = Simulator(world=World("r", "office", 0, 4.0, 3.0, room_walls(4.0, 3.0), [], (1.0, 1.0)))
     scan = _laser().scan(sim, (1.0, 1.0, 0.4))
     pts = scan.hit_points()
     on_wall = (
@@ -187,7 +169,7 @@ def test_hit_points_lie_on_the_walls() -> None:
 
 
 def test_scanning_a_bare_space_needs_a_pose() -> None:
-    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, _room(4.0, 4.0), [], (2.0, 2.0)))
+    sim = Simulator(world=World("r", "office", 0, 4.0, 4.0, room_walls(4.0, 4.0), [], (2.0, 2.0)))
     laser = _laser()
     with pytest.raises(ValueError, match="pose"):
         laser.scan(sim.space)

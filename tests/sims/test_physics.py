@@ -6,9 +6,10 @@ import math
 
 import pymunk
 import pytest
+from world_helpers import place, room_walls, table
 
 from navstack.errors import ConfigError
-from sims.geometry import box, cylinder, transform
+from sims.geometry import box, cylinder
 from sims.physics import (
     LASER_VISIBLE,
     ROBOT_COLLIDABLE,
@@ -22,35 +23,13 @@ W, H = 6.0, 4.0
 R = RobotSpec().radius
 
 
-def _walls() -> list:
-    return [
-        box("wall_s", W / 2, -0.05, W + 0.2, 0.1, 0.0, 2.5),
-        box("wall_n", W / 2, H + 0.05, W + 0.2, 0.1, 0.0, 2.5),
-        box("wall_w", -0.05, H / 2, 0.1, H, 0.0, 2.5),
-        box("wall_e", W + 0.05, H / 2, 0.1, H, 0.0, 2.5),
-    ]
-
-
-def _item(kind: str, pose: tuple[float, float, float], local: list) -> Item:
-    return Item(kind, pose, [transform(p, *pose) for p in local])
-
-
-def _table(x: float, y: float, theta: float = 0.0) -> Item:
-    """1.2 x 0.8 m table: four 2 cm legs (visible) and a top at 0.72..0.75 m (invisible)."""
-    legs = [
-        cylinder(f"table/leg{i}", sx * 0.55, sy * 0.35, 0.02, 0.0, 0.72)
-        for i, (sx, sy) in enumerate([(-1, -1), (1, -1), (1, 1), (-1, 1)])
-    ]
-    return _item("table", (x, y, theta), [*legs, box("table/top", 0, 0, 1.2, 0.8, 0.72, 0.75)])
-
-
 def _world(items: list[Item]) -> World:
-    return World("test", "office", 0, W, H, _walls(), items, (1.0, 2.0))
+    return World("test", "office", 0, W, H, room_walls(W, H), items, (1.0, 2.0))
 
 
 @pytest.fixture
 def table_room() -> Simulator:
-    return Simulator(world=_world([_table(4.0, 2.0)]))
+    return Simulator(world=_world([table(4.0, 2.0)]))
 
 
 @pytest.fixture
@@ -76,7 +55,7 @@ def _filters(sim: Simulator) -> dict[str, int]:
 def test_parts_get_laser_and_collision_categories_from_their_height_range() -> None:
     glass = box("glass", 1.0, 1.0, 1.0, 0.02, 0.0, 2.0, transparent=True)
     lamp = box("lamp", 3.0, 3.0, 0.3, 0.3, 1.8, 2.0)  # above the body: neither
-    sim = Simulator(world=_world([_table(4.0, 2.0), _item("misc", (0, 0, 0), [glass, lamp])]))
+    sim = Simulator(world=_world([table(4.0, 2.0), place("misc", (0, 0, 0), [glass, lamp])]))
     cats = _filters(sim)
     assert cats["table/top"] == ROBOT_COLLIDABLE
     assert cats["table/leg0"] == ROBOT_COLLIDABLE | LASER_VISIBLE
@@ -106,7 +85,7 @@ def test_table_top_stops_the_robot_driven_between_the_legs_with_a_bump_into_the_
 @pytest.mark.parametrize("leg_radius", [0.01, 0.02])
 def test_robot_at_max_speed_never_passes_through_a_thin_leg(leg_radius: float) -> None:
     leg = cylinder("leg", 3.0, 2.0, leg_radius, 0.0, 0.72)
-    sim = Simulator(world=_world([_item("stool", (0, 0, 0), [leg])]))
+    sim = Simulator(world=_world([place("stool", (0, 0, 0), [leg])]))
     sim.set_pose(1.0, 2.0, 0.0)
     closest = math.inf
     events: list[BumpEvent] = []
@@ -179,8 +158,8 @@ def test_same_commands_after_set_pose_give_a_bitwise_identical_trajectory() -> N
             out.append(sim.pose + sim.velocity)
         return out
 
-    fresh = run(Simulator(world=_world([_table(4.0, 2.0)])))
-    used = Simulator(world=_world([_table(4.0, 2.0)]))
+    fresh = run(Simulator(world=_world([table(4.0, 2.0)])))
+    used = Simulator(world=_world([table(4.0, 2.0)]))
     used.step(0.5, 1.5, 3.0)
     assert run(used) == fresh
     assert run(used) == fresh
@@ -223,7 +202,7 @@ def test_time_advances_by_the_step_durations(empty_room: Simulator) -> None:
 def test_a_laser_only_part_does_not_stop_the_robot() -> None:
     low = box("cable_duct", 3.0, 2.0, 0.3, 2.0, 0.0, 0.35)  # laser at 0.30 m sees it
     robot = RobotSpec(body_z_min=0.4)  # ... but the body passes over it
-    sim = Simulator(world=_world([_item("duct", (0, 0, 0), [low])]), robot=robot)
+    sim = Simulator(world=_world([place("duct", (0, 0, 0), [low])]), robot=robot)
     assert _filters(sim)["cable_duct"] == LASER_VISIBLE
     sim.set_pose(1.5, 2.0, 0.0)
     assert _drive(sim, 0.5, 0.0, 5.0) == []
@@ -232,7 +211,7 @@ def test_a_laser_only_part_does_not_stop_the_robot() -> None:
 
 def test_pose_collides_with_collidable_parts_only() -> None:
     glass = box("glass", 3.0, 3.0, 1.0, 0.02, 0.0, 2.0, transparent=True)
-    sim = Simulator(world=_world([_table(4.0, 1.5), _item("glass", (0, 0, 0), [glass])]))
+    sim = Simulator(world=_world([table(4.0, 1.5), place("glass", (0, 0, 0), [glass])]))
     assert sim.pose_collides(4.0, 1.5)  # under the table top
     assert sim.pose_collides(3.0, 3.0 + R - 0.02)  # glass
     assert not sim.pose_collides(1.5, 2.5)
