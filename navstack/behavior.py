@@ -43,6 +43,23 @@ class BehaviorParams:
     progress_radius: float = 0.5
     progress_timeout: float = 10.0
 
+    def __post_init__(self) -> None:
+        from navstack.errors import ConfigError
+
+        for key in (
+            "backup_distance",
+            "backup_speed",
+            "spin_angle",
+            "spin_speed",
+            "progress_radius",
+            "progress_timeout",
+        ):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"behavior.{key} must be > 0, got {getattr(self, key)!r}")
+        for key in ("wait_duration", "max_recoveries", "max_collisions"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"behavior.{key} must be >= 0, got {getattr(self, key)!r}")
+
 
 class NavContext(Protocol):
     """What the tree's leaves need from the navigator."""
@@ -53,7 +70,7 @@ class NavContext(Protocol):
     def pending_bumps(self) -> list: ...
     def stop(self) -> None: ...
     def record_collisions(self) -> list: ...
-    def mark_bumper(self, bumps: list) -> None: ...
+    def mark_bumper(self) -> None: ...
     def start_backup(self) -> None: ...
     def backup_step(self) -> bool: ...
     def request_replan(self) -> None: ...
@@ -114,7 +131,7 @@ class RecordCollision(_Leaf):
 
 class MarkBumper(_Leaf):
     def update(self) -> Status:
-        self.ctx.mark_bumper([])
+        self.ctx.mark_bumper()
         return Status.SUCCESS
 
 
@@ -245,5 +262,5 @@ def render_tree(root: py_trees.behaviour.Behaviour) -> str:
 
 
 def angle_diff(a: float, b: float) -> float:
-    """Signed smallest difference ``a - b`` in (-pi, pi]."""
+    """Signed smallest difference ``a - b`` in [-pi, pi)."""
     return (a - b + math.pi) % (2 * math.pi) - math.pi

@@ -16,6 +16,14 @@ from navstack.errors import NavstackError
 Handler = Callable[[argparse.Namespace], int]
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
 def _cmd_world(args: argparse.Namespace) -> int:
     from navstack.mapio import save_map
     from sims.ground_truth import collision_labels, labels_to_grid
@@ -91,7 +99,7 @@ def _add_run(sub) -> None:
     )
     p.add_argument("scenario", help="scenario YAML, e.g. scenarios/fig1_office.yaml")
     p.add_argument("--config", help="stack config YAML (default: the scenario's 'config')")
-    p.add_argument("--runs", type=int, help="number of runs (default: the scenario's)")
+    p.add_argument("--runs", type=positive_int, help="number of runs (default: the scenario's)")
     p.add_argument("--seed", type=int, help="scenario seed (default: the scenario's)")
     p.add_argument("--out", help="output directory (default: out/<scenario name>)")
     p.add_argument("--animate", action="store_true", help="also write a GIF per run")
@@ -163,8 +171,8 @@ def _add_train(sub) -> None:
     )
     p.add_argument("--out", required=True, help="checkpoint directory to write")
     p.add_argument("--val", help="validation dataset (AP after each epoch)")
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--epochs", type=positive_int, default=10)
+    p.add_argument("--batch-size", type=positive_int, default=32)
     p.add_argument("--lr", type=float, default=0.025)
     p.add_argument("--examples", type=int, default=0, help="seeded subset size (0 = all)")
     p.add_argument("--seed", type=int, default=0)
@@ -258,7 +266,7 @@ def _add_segment(sub) -> None:
     p.add_argument("map", help="ROS map yaml")
     p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
     p.add_argument("--out", required=True, help="output yaml path")
-    p.add_argument("--orientations", type=int, default=8)
+    p.add_argument("--orientations", type=positive_int, default=8)
     p.set_defaults(handler=_cmd_segment)
 
 
@@ -295,7 +303,7 @@ def _add_evaluate(sub) -> None:
     )
     p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
     p.add_argument("--split", default="test", choices=["train", "val", "test", "new"])
-    p.add_argument("--orientations", type=int, default=8)
+    p.add_argument("--orientations", type=positive_int, default=8)
     p.add_argument("--bf16", action="store_true", help="segment under bf16 autocast")
     p.add_argument("--out", help="also write the metrics as JSON")
     p.add_argument("--quiet", action="store_true")
@@ -351,14 +359,14 @@ def _add_retrain(sub) -> None:
     p.add_argument("--experience", required=True, help="experience.jsonl of a robot's runs")
     p.add_argument("--map", help="the robot's map yaml (when the dataset has no map of its world)")
     p.add_argument("--out", required=True, help="checkpoint directory to write")
-    p.add_argument("--copies", type=int, default=100)
+    p.add_argument("--copies", type=positive_int, default=100)
     p.add_argument(
         "--all-labels",
         action="store_true",
         help="also add the free examples recorded while driving",
     )
     p.add_argument("--val", help="validation dataset")
-    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--epochs", type=positive_int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--quiet", action="store_true")

@@ -302,6 +302,14 @@ class StackConfig:
     #: Keep bumper marks between runs (saved next to the map, reloaded on start).
     bumper_persist_across_runs: bool = False
 
+    def __post_init__(self) -> None:
+        # One control loop: the smoother steps (and the back-up is sampled) once per cycle.
+        if abs(self.smoother.rate_hz - self.controller.controller_frequency) > 1e-9:
+            raise ConfigError(
+                f"smoother.rate_hz ({self.smoother.rate_hz}) must equal "
+                f"controller.controller_frequency ({self.controller.controller_frequency})"
+            )
+
 
 # -- YAML --------------------------------------------------------------------------------------
 class _Loader(yaml.SafeLoader):

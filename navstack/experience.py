@@ -42,6 +42,7 @@ class ExperienceStore:
         self.examples: list[CollisionExample] = []
         if self.path is not None and self.path.exists():
             self.examples = read_examples(self.path)
+            _drop_torn_tail(self.path)
 
     def add(self, example: CollisionExample) -> None:
         """Keep ``example``; with a file, it is on disk before this returns."""
@@ -57,6 +58,16 @@ class ExperienceStore:
 
     def __len__(self) -> int:
         return len(self.examples)
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a line torn by a crash, so the next example starts on a line of its own."""
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(path, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+            f.flush()
+            os.fsync(f.fileno())
 
 
 def read_examples(path: str | Path) -> list[CollisionExample]:

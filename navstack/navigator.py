@@ -123,6 +123,7 @@ class Navigator:
             layer for layer in self.costmap.layers_of_type("learned") if layer.params.online
         ]
         self._rng = np.random.default_rng(seed)
+        self._last_costmap_update = -math.inf
         self._next_free_sample = 0.0
         self.costmap.update(self.pose)
 
@@ -160,8 +161,10 @@ class Navigator:
         if obs.scan is not None:
             for layer in self._obstacle_layers:
                 layer.mark(self.pose, obs.scan.angles, obs.scan.ranges)
-        if not self.costmap.update(self.pose).is_empty:
-            self._costmap_revision += 1
+        if self.now - self._last_costmap_update >= 1.0 / self.config.costmap.update_frequency:
+            self._last_costmap_update = self.now
+            if not self.costmap.update(self.pose).is_empty:
+                self._costmap_revision += 1
         if self.state.status != "running":
             return Command(0.0, 0.0)
         self._direct = False
@@ -226,12 +229,13 @@ class Navigator:
         self._set(0.0, 0.0, direct=True)
         return bumps
 
-    def mark_bumper(self, bumps: list) -> None:
-        for b in bumps or self._recorded:
+    def mark_bumper(self) -> None:
+        for b in self._recorded:
             for layer in self._bumper_layers:
                 layer.add_point(float(b.point[0]), float(b.point[1]))
-        if self._bumper_layers and self.costmap.update(self.pose) is not None:
+        if self._bumper_layers and not self.costmap.update(self.pose).is_empty:
             self._costmap_revision += 1
+            self._last_costmap_update = self.now
         self._set(0.0, 0.0, direct=True)
 
     def start_backup(self) -> None:

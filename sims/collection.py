@@ -82,9 +82,7 @@ class CollectionParams:
 
     def to_dict(self) -> dict:
         """JSON-able parameters, as recorded in the manifest."""
-        d = dataclasses.asdict(self)
-        d["robot"] = {k: v for k, v in d["robot"].items() if k != "laser"}
-        return d
+        return dataclasses.asdict(self)
 
 
 # ---------------------------------------------------------------------------- driving

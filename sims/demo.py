@@ -18,6 +18,7 @@ from sims.scenario import (
     resolve_map,
     resolve_world,
     run_once,
+    scenario_seeds,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -35,11 +36,11 @@ def run_demo(
     """Run the scenario once per config; write ``fig1_demo.png`` and return the records."""
     spec, base = load_scenario(scenario)
     world = resolve_world(spec.world, base)
-    robot = RobotSpec()
+    robot = spec.robot
     occupancy = resolve_map(spec.map, world, robot, base)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
-    for i, path in enumerate(configs):
+    for path in configs:
         config = load_config(path)
         rec, nav = run_once(
             world=world,
@@ -48,8 +49,8 @@ def run_demo(
             robot=robot,
             start=spec.start,
             goal=spec.goal,
-            seed=spec.seed,
-            run=i,
+            seed=scenario_seeds(spec.seed, 1)[1][0],
+            run=0,
             time_limit=spec.time_limit,
             control_rate=spec.control_rate,
         )

@@ -13,6 +13,8 @@ from typing import Literal
 
 import numpy as np
 
+from navstack.grid import GridInfo
+
 ShapeKind = Literal["polygon", "circle"]
 
 
@@ -118,22 +120,21 @@ def transform(part: Part, x: float, y: float, theta: float) -> Part:
     return Part(part.name, part.kind, pts, part.z_min, part.z_max, part.radius, part.transparent)
 
 
-def rasterize(parts: list[Part], info, *, margin: float = 0.0) -> np.ndarray:
+def rasterize(parts: list[Part], info: GridInfo) -> np.ndarray:
     """(rows, cols) bool: cells of grid ``info`` whose square area intersects any part.
 
     Exact for convex polygons and circles (separating-axis test per candidate cell), so a
-    2 cm leg is never lost between sample points. ``margin`` grows every part by that many
-    metres (a Minkowski sum with a disc, approximated by the test against the cell grown).
+    2 cm leg is never lost between sample points.
     """
     out = np.zeros(info.shape, dtype=bool)
     res = info.resolution
     # Touching is not intersecting: the overlap must exceed a micrometre, so a wall face on a
     # cell boundary does not claim the free cell beside it through rounding.
-    h = res / 2.0 + margin - 1e-6
+    h = res / 2.0 - 1e-6
     for part in parts:
         x0, y0, x1, y1 = part.bbox()
-        lo = info.world_to_cell(np.array([[x0 - margin, y0 - margin]]))[0]
-        hi = info.world_to_cell(np.array([[x1 + margin, y1 + margin]]))[0]
+        lo = info.world_to_cell(np.array([[x0, y0]]))[0]
+        hi = info.world_to_cell(np.array([[x1, y1]]))[0]
         r0, c0 = max(lo[0], 0), max(lo[1], 0)
         r1, c1 = min(hi[0], info.height - 1), min(hi[1], info.width - 1)
         if r0 > r1 or c0 > c1:
@@ -145,10 +146,7 @@ def rasterize(parts: list[Part], info, *, margin: float = 0.0) -> np.ndarray:
             px, py = part.points[0]
             dx = np.maximum(np.abs(px - cx) - h, 0.0)
             dy = np.maximum(np.abs(py - cy) - h, 0.0)
-            if margin > 0.0:
-                hit = dx * dx + dy * dy <= (part.radius + margin) ** 2
-            else:
-                hit = dx * dx + dy * dy <= part.radius**2
+            hit = dx * dx + dy * dy <= part.radius**2
         else:
             pts = np.asarray(part.points)
             # Axis-aligned separating axes (the cell's own) first.

@@ -37,11 +37,17 @@ def obstacle_cells(world: World, info: GridInfo, robot: RobotSpec = RobotSpec())
 
 
 def reachable_free(
-    world: World, info: GridInfo, obstacles: np.ndarray, robot: RobotSpec = RobotSpec()
+    world: World,
+    info: GridInfo,
+    obstacles: np.ndarray,
+    robot: RobotSpec = RobotSpec(),
+    *,
+    clearance: float = 0.0,
 ) -> np.ndarray:
-    """(rows, cols) bool: cells the robot centre can reach from the world's free point."""
-    clearance = ndi.distance_transform_edt(~obstacles) * info.resolution
-    cfree = clearance > robot.radius
+    """(rows, cols) bool: cells the robot centre can reach from the world's free point,
+    keeping ``clearance`` metres beyond its radius from every obstacle."""
+    distance = ndi.distance_transform_edt(~obstacles) * info.resolution
+    cfree = distance > robot.radius + clearance
     labels, _ = ndi.label(cfree, structure=_EIGHT)
     r, c = info.world_to_cell(np.array([world.free_point]))[0]
     if not info.in_bounds(np.array([r, c])) or labels[r, c] == 0:

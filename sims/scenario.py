@@ -33,6 +33,7 @@ import numpy as np
 from navstack.config import StackConfig, from_dict, load_config, parse_yaml
 from navstack.errors import ConfigError, ScenarioError
 from navstack.experience import ExperienceStore
+from navstack.fileio import atomic_write
 from navstack.grid import OccupancyGrid
 from navstack.navigator import Bump, LaserObservation, Navigator, Observation
 from sims.robot import LaserSpec, RobotSpec
@@ -153,21 +154,15 @@ def sample_start_goal(
     resolution: float = 0.05,
 ) -> tuple[tuple[float, float, float], tuple[float, float]]:
     """A feasible pair: both ends in one connected free region with clearance, far apart."""
-    import scipy.ndimage as ndi
-
-    from sims.ground_truth import obstacle_cells, world_grid
+    from sims.ground_truth import obstacle_cells, reachable_free, world_grid
 
     info = world_grid(world, resolution)
     obstacles = obstacle_cells(world, info, robot)
-    clear = ndi.distance_transform_edt(~obstacles) * resolution > robot.radius + spec.clearance
-    labels, _ = ndi.label(clear, structure=np.ones((3, 3)))
-    # The region the robot lives in is the one around the world's free point (the space
-    # outside the walls is clear too, and may even be larger).
-    r, c = info.world_to_cell(np.array([world.free_point]))[0]
-    if labels[r, c] == 0:
+    # The region around the world's free point (outside the walls is clear too).
+    region = reachable_free(world, info, obstacles, robot, clearance=spec.clearance)
+    if not region.any():
         raise ScenarioError(f"world {world.name}: no free space with clearance for the robot")
-    cells = np.argwhere(labels == labels[r, c])
-    xy = info.cell_to_world(cells)
+    xy = info.cell_to_world(np.argwhere(region))
     for _ in range(200):
         i, j = rng.integers(len(xy), size=2)
         if math.dist(xy[i], xy[j]) >= spec.min_distance:
@@ -254,12 +249,18 @@ def run_once(
             f"start ({start[0]:.2f}, {start[1]:.2f}) is inside an obstacle of {world.name}"
         )
     sim.set_pose(*start)
+    if abs(control_rate - config.controller.controller_frequency) > 1e-9:
+        raise ScenarioError(
+            f"scenario control_rate {control_rate} Hz differs from the config's "
+            f"controller.controller_frequency {config.controller.controller_frequency} Hz"
+        )
+    nav_seq, laser_seq = np.random.SeedSequence(seed).spawn(2)
     nav = Navigator(
         config=config,
         occupancy=occupancy,
         experience=experience,
         world_name=world.name,
-        seed=seed,
+        seed=int(nav_seq.generate_state(1)[0]),
     )
     # A robot that learns while operating keeps what it learned from run to run.
     if learned_state:
@@ -273,7 +274,9 @@ def run_once(
             for x, y in bumper_points:
                 layer.add_point(float(x), float(y))
     nav.set_goal(goal)
-    laser = Laser(spec=robot.laser, rng=np.random.default_rng(seed)) if nav.needs_scan else None
+    laser = (
+        Laser(spec=robot.laser, rng=np.random.default_rng(laser_seq)) if nav.needs_scan else None
+    )
     dt = 1.0 / control_rate
     traj = [sim.pose]
     bumps: list = []
@@ -337,6 +340,14 @@ def run_once(
     return rec, nav
 
 
+def scenario_seeds(seed: int, runs: int) -> tuple[np.random.Generator, list[int]]:
+    """The start/goal sampler's generator and one seed per run, spawned from ``seed``."""
+    sampler_seq, run_seq = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(sampler_seq), [
+        int(s.generate_state(1)[0]) for s in run_seq.spawn(runs)
+    ]
+
+
 @dataclass
 class ScenarioResult:
     records: list[RunRecord]
@@ -381,10 +392,7 @@ def run_scenario(
     robot = spec.robot
     world = resolve_world(spec.world, base)
     occupancy = resolve_map(spec.map, world, robot, base)
-    ss = np.random.SeedSequence(seed)
-    sampler_seq, run_seq = ss.spawn(2)
-    sampler_rng = np.random.default_rng(sampler_seq)
-    run_seeds = [int(s.generate_state(1)[0]) for s in run_seq.spawn(runs)]
+    sampler_rng, run_seeds = scenario_seeds(seed, runs)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     store = out / "experience.jsonl" if out is not None else None
@@ -428,29 +436,23 @@ def run_scenario(
         records.append(rec)
         lines.append(json.dumps(rec.to_json(), sort_keys=True))
         if out is not None:
-            from sims.render import render_run
+            from sims.render import render_run, render_run_animation
 
             render_run(world, occupancy, rec, out / f"run_{i:03d}.png", robot=robot)
             if animate:
-                render_run_gif(world, occupancy, rec, out / f"run_{i:03d}.gif", robot=robot)
+                render_run_animation(world, occupancy, rec, out / f"run_{i:03d}.gif", robot=robot)
     summary = summarize(records)
     if out is not None:
-        (out / "runs.jsonl").write_text("\n".join(lines) + "\n")
-        (out / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
+        atomic_write(out / "runs.jsonl", "\n".join(lines) + "\n")
+        atomic_write(out / "summary.json", json.dumps(summary, indent=1, sort_keys=True) + "\n")
         timings = {
             "runs_wall_s": [_r(r.wall_s, 3) for r in records],
             "real_time_factor": [
                 _r(r.time_s / r.wall_s, 2) if r.wall_s > 0 else None for r in records
             ],
         }
-        (out / "timings.json").write_text(json.dumps(timings, indent=1) + "\n")
+        atomic_write(out / "timings.json", json.dumps(timings, indent=1) + "\n")
     return ScenarioResult(records=records, summary=summary)
-
-
-def render_run_gif(world, occupancy, rec: RunRecord, path: Path, robot: RobotSpec) -> None:
-    from sims.render import render_run_animation
-
-    render_run_animation(world, occupancy, rec, path, robot=robot)
 
 
 def format_table(records: list[RunRecord], summary: dict[str, Any]) -> str:

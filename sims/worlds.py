@@ -94,7 +94,9 @@ class World:
 
     def save(self, path: str | Path) -> None:
         """Write ``world.json``; the same world always gives the same bytes."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
+        from navstack.fileio import atomic_write
+
+        atomic_write(path, json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
 
     @classmethod
     def load(cls, path: str | Path) -> World:
@@ -244,20 +246,19 @@ class _Placer:
         self.footprints: list[Part] = list(walls)
         self.collidable = rasterize(walls, self.info)
         self.items: list[Item] = []
-        self._cfree_area = self._largest_cfree(self.collidable)[1]
 
-    def _largest_cfree(self, collidable: np.ndarray) -> tuple[np.ndarray, float]:
-        """The largest connected region the robot centre can reach, and its area in m^2."""
+    def _largest_cfree(self, collidable: np.ndarray) -> tuple[np.ndarray, int]:
+        """The largest region the robot centre can reach, and how many regions are bigger
+        than a pocket (one, in a room whose free space is connected)."""
         ndi = self._ndi
         dist = ndi.distance_transform_edt(~collidable) * PLACEMENT_RESOLUTION
         cfree = dist > GENERATOR_ROBOT_RADIUS
         labels, n = ndi.label(cfree, structure=np.ones((3, 3)))
         if n == 0:
-            return cfree, 0.0
+            return cfree, 0
         sizes = np.bincount(labels.ravel())[1:] * PLACEMENT_RESOLUTION**2
         big = int(np.argmax(sizes))
-        self._pockets = int(np.sum(sizes >= MIN_POCKET_AREA))
-        return labels == big + 1, float(sizes[big])
+        return labels == big + 1, int(np.sum(sizes >= MIN_POCKET_AREA))
 
     def try_place(
         self, type_name: str, built, pose: tuple[float, float, float], *, gap: float = 0.03
@@ -278,12 +279,10 @@ class _Placer:
         coll = self.collidable | self._rasterize(
             [p for p in parts if p.robot_collidable(0.0, 1.1)], self.info
         )
-        _, area = self._largest_cfree(coll)
-        if self._pockets != 1:
+        if self._largest_cfree(coll)[1] != 1:
             return False
         self.footprints.append(fp)
         self.collidable = coll
-        self._cfree_area = area
         self.items.append(Item(type=type_name, pose=(x, y, th), parts=parts, params=built.params))
         return True
 
@@ -517,7 +516,8 @@ def fig1_office() -> World:
     # The row leaves 1.7 m at either end, so a robot that knows the tops can go around.
     for yc in (FIG1_START[1] - 1.6, FIG1_START[1], FIG1_START[1] + 1.6):
         built = meeting_table()
-        placer.try_place("table", built, (4.5, yc, np.pi / 2), gap=0.0)
+        if not placer.try_place("table", built, (4.5, yc, np.pi / 2), gap=0.0):
+            raise ScenarioError(f"fig1_office: the table at y = {yc} does not fit")
         tables.append((placer.items[-1], built))
     for item, built in (tables[0], tables[2]):
         _place_chairs_around(placer, item, built, rng, 2)

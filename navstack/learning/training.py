@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -89,14 +90,26 @@ def train(
     params: TrainParams = TrainParams(),
     val_set: CollisionDataset | None = None,
     progress: bool = True,
-    log=print,
+    log: Callable[[str], None] = print,
 ) -> tuple[torch.nn.Module, list[dict]]:
     """Train a fresh network; returns it and one log record per epoch (loss, validation AP)."""
-    from tqdm import tqdm
-
     if params.threads:
         torch.set_num_threads(params.threads)
-    torch.manual_seed(params.seed)
+    with torch.random.fork_rng():  # seeds the initial weights without touching the caller's RNG
+        torch.manual_seed(params.seed)
+        return _train(train_set, params=params, val_set=val_set, progress=progress, log=log)
+
+
+def _train(
+    train_set: CollisionDataset,
+    *,
+    params: TrainParams,
+    val_set: CollisionDataset | None,
+    progress: bool,
+    log: Callable[[str], None],
+) -> tuple[torch.nn.Module, list[dict]]:
+    from tqdm import tqdm
+
     rng = np.random.default_rng(params.seed)
     n = params.input_size
     model = build_model(params.model_type, n)
@@ -192,14 +205,29 @@ def train_to_directory(
     *,
     params: TrainParams = TrainParams(),
     val_set: CollisionDataset | None = None,
-    resolution: float = 0.05,
+    resolution: float | None = None,
     progress: bool = True,
     extra: dict | None = None,
 ) -> Path:
-    """Train and write a checkpoint directory: config.yml, model.pkl, train_log.json, curves."""
+    """Train and write a checkpoint directory: config.yml, model.pkl, train_log.json, curves.
+
+    The checkpoint records the resolution of the dataset's maps, which the network learned at
+    (``resolution`` must agree when given; it is the fallback for a dataset without maps).
+    """
     from navstack.learning.checkpoint import ModelConfig, save_checkpoint
 
     out = Path(out)
+    resolutions = {round(g.info.resolution, 9) for g in train_set.maps.values()}
+    if len(resolutions) > 1:
+        raise ConfigError(f"train: the dataset mixes map resolutions {sorted(resolutions)}")
+    if resolutions:
+        found = resolutions.pop()
+        if resolution is not None and abs(resolution - found) > 1e-9:
+            raise ConfigError(
+                f"train: resolution {resolution} differs from the dataset maps' {found}"
+            )
+        resolution = found
+    resolution = 0.05 if resolution is None else resolution
     out.mkdir(parents=True, exist_ok=True)
     model, history = train(train_set, params=params, val_set=val_set, progress=progress)
     keys = {

@@ -64,7 +64,7 @@ class FakeNav:
         self.n_collisions += len(bumps)
         return bumps
 
-    def mark_bumper(self, bumps: list) -> None:
+    def mark_bumper(self) -> None:
         self.calls.append("mark_bumper")
 
     def start_backup(self) -> None:

@@ -227,3 +227,17 @@ def test_build_costmap_accepts_the_costmap_section_alone():
     info = GridInfo(resolution=0.1, width=5, height=5)
     lc = build_costmap(CostmapConfig(), OccupancyGrid(info, np.zeros(info.shape)))
     assert [layer.type_name for layer in lc.layers] == ["static", "inflation"]
+
+
+def test_behaviour_parameters_out_of_range_are_refused(tmp_path):
+    path = tmp_path / "b.yaml"
+    path.write_text("behavior:\n  backup_distance: -1\n")
+    with pytest.raises(ConfigError, match="behavior.backup_distance must be > 0"):
+        load_config(path)
+
+
+def test_a_smoother_rate_other_than_the_controller_rate_is_refused(tmp_path):
+    path = tmp_path / "r.yaml"
+    path.write_text("controller:\n  controller_frequency: 20.0\n")
+    with pytest.raises(ConfigError, match="smoother.rate_hz"):
+        load_config(path)

@@ -217,6 +217,17 @@ def test_a_torn_last_line_is_skipped(tmp_path):
     assert read_examples(path) == [_example(0), _example(1)]
 
 
+def test_reopening_after_a_torn_write_keeps_every_later_example(tmp_path):
+    path = tmp_path / "exp.jsonl"
+    ExperienceStore(path).add(_example(0))
+    with open(path, "a", encoding="utf-8") as f:
+        f.write('{"time": 1.0, "po')  # crash mid-write
+    store = ExperienceStore(path)  # the robot restarts
+    store.add(_example(2))
+    store.add(_example(3))
+    assert read_examples(path) == [_example(0), _example(2), _example(3)]
+
+
 def test_a_corrupt_middle_line_raises_navstack_error_naming_the_file(tmp_path):
     path = tmp_path / "exp.jsonl"
     store = ExperienceStore(path)

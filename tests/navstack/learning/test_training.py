@@ -59,9 +59,7 @@ def ckpt(data, tmp_path_factory):
     train_set, val_set = data
     out = tmp_path_factory.mktemp("ckpt") / "model"
     params = TrainParams(input_size=N, epochs=1, bf16=False)
-    return train_to_directory(
-        train_set, out, params=params, val_set=val_set, resolution=0.1, progress=False
-    )
+    return train_to_directory(train_set, out, params=params, val_set=val_set, progress=False)
 
 
 def test_the_synthetic_task_labels_the_cell_ahead_of_the_pose(data):
@@ -130,7 +128,7 @@ def test_train_to_directory_writes_the_config_with_model_and_training_keys(ckpt,
     assert (doc["input_size"], doc["model_type"], doc["resolution"]) == (
         N,
         "dilated_fcn_lenet",
-        0.1,
+        0.05,  # the resolution of the dataset's maps
     )
     assert doc["train_epochs"] == 1 and doc["train_lr"] == 0.025 and doc["train_batch_size"] == 32
     assert doc["train_collision_weight"] == 2.0 and doc["train_seed"] == 0
@@ -141,7 +139,7 @@ def test_train_to_directory_writes_the_config_with_model_and_training_keys(ckpt,
 
 def test_train_to_directory_writes_a_loadable_model_log_and_curves(ckpt):
     model, cfg = load_checkpoint(ckpt)
-    assert (model.input_size, cfg.resolution) == (N, 0.1)
+    assert (model.input_size, cfg.resolution) == (N, 0.05)
     assert cfg.extra["train_epochs"] == 1
     log = json.loads((ckpt / "train_log.json").read_text())
     assert len(log) == 1 and {"epoch", "lr", "train_loss", "val_ap"} <= set(log[0])
@@ -166,3 +164,8 @@ def test_train_to_directory_writes_a_loadable_model_log_and_curves(ckpt):
 def test_bad_training_params_are_config_errors_naming_the_key(key, value):
     with pytest.raises(ConfigError, match=rf"train\.{key}"):
         TrainParams(**{key: value})
+
+
+def test_a_resolution_that_contradicts_the_maps_is_refused(data, tmp_path):
+    with pytest.raises(ConfigError, match="differs from the dataset maps"):
+        train_to_directory(data[0], tmp_path / "m", resolution=0.1, progress=False)
