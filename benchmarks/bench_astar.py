@@ -40,20 +40,10 @@ MULT = 2.0
 
 def load_costmap() -> tuple[np.ndarray, GridInfo]:
     """Bookstore costs: occupied 254, inflated costmap_2d style, unknown 255 where not inflated."""
-    try:
-        from navstack.mapio import load_map
+    from navstack.mapio import load_map
 
-        grid = load_map(MAP)
-        info, occ, unknown = grid.info, grid.occupied, grid.unknown
-    except ImportError:  # mapio not written yet: read the PGM with pillow
-        from PIL import Image
-
-        img = np.asarray(Image.open(MAP.with_name("map.pgm")))[::-1]
-        info = GridInfo(
-            resolution=0.05, width=img.shape[1], height=img.shape[0], origin_x=-10.0, origin_y=-10.0
-        )
-        p = (255 - img.astype(np.float64)) / 255.0
-        occ, unknown = p > 0.65, (p >= 0.196) & (p <= 0.65)
+    grid = load_map(MAP)
+    info, occ, unknown = grid.info, grid.occupied, grid.unknown
     d = ndimage.distance_transform_edt(~occ) * info.resolution
     infl = np.where(d <= INFLATION, 252.0 * np.exp(-K * (d - INSCRIBED)), 0.0)
     costs = np.where(d <= INSCRIBED, 253, np.minimum(infl, 252)).astype(np.uint8)

@@ -91,12 +91,9 @@ def bench(name: str, world: World, repeats: int = 5) -> None:
 
 
 def main() -> None:
-    try:
-        from sims.worlds import generate_world
-    except ImportError:
-        generate_world = None
-    if generate_world is not None:
-        bench("generate_world office 0", generate_world("office", 0))
+    from sims.worlds import generate_world
+
+    bench("generate_world office 0", generate_world("office", 0))
     bench("dense hand-built room", dense_room())
 
 

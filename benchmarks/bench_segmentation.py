@@ -71,8 +71,9 @@ def he_init(model: torch.nn.Module, rng: np.random.Generator) -> torch.nn.Module
 
 
 def matmul_gflops(dtype: torch.dtype, device: str, size: int = 2048, repeats: int = 3) -> float:
-    a = torch.randn(size, size, device=device).to(dtype)
-    b = torch.randn(size, size, device=device).to(dtype)
+    gen = torch.Generator().manual_seed(0)
+    a = torch.randn(size, size, generator=gen).to(device=device, dtype=dtype)
+    b = torch.randn(size, size, generator=gen).to(device=device, dtype=dtype)
 
     def run() -> None:
         a @ b

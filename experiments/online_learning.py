@@ -33,9 +33,9 @@ import numpy as np
 from navstack.config import load_config
 from navstack.layers.learned import BUNDLED_MODEL
 from navstack.learning.checkpoint import load_checkpoint
-from navstack.learning.metrics import average_precision, precision_recall_at
 from navstack.learning.segmentation import segment_map
-from sims.ground_truth import IGNORE, collision_labels
+from sims.evaluation import score_map
+from sims.ground_truth import collision_labels
 from sims.mapping import explore_world
 from sims.robot import RobotSpec
 from sims.scenario import SamplerSpec, run_once, sample_start_goal
@@ -45,12 +45,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def world_ap(model, grid, gt) -> dict[str, float]:
-    seg = segment_map(grid, model, 0.05)
-    valid = gt != IGNORE
-    y = (gt[valid] == 1).astype(np.int64)
-    s = np.where(np.isnan(seg.data), 0.5, seg.data)[valid]
-    p, r = precision_recall_at(y, s, 0.5)
-    return {"ap": average_precision(y, s), "precision": p, "recall": r}
+    """The network's precision, recall and AP on this world's ground truth."""
+    return score_map(segment_map(grid, model, float(grid.info.resolution)).data, gt)
 
 
 def with_online(config, online: bool, model_dir: str):

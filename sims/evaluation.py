@@ -35,6 +35,18 @@ def _scores(labels: np.ndarray, scores: np.ndarray) -> MethodScores:
     return MethodScores(p, r, average_precision(labels, scores))
 
 
+def valid_cells(probabilities: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(labels, scores) of the cells with a ground-truth label; unknown (NaN) scores 0.5."""
+    valid = gt != IGNORE
+    labels = (gt[valid] == 1).astype(np.int64)
+    return labels, np.where(np.isnan(probabilities), 0.5, probabilities)[valid]
+
+
+def score_map(probabilities: np.ndarray, gt: np.ndarray) -> dict[str, float]:
+    """Precision and recall at 0.5 and AP of one (rows, cols) probability map."""
+    return _scores(*valid_cells(probabilities, gt)).as_dict()
+
+
 def evaluate_split(
     model,
     split: str,
@@ -58,10 +70,8 @@ def evaluate_split(
         t0 = time.perf_counter()
         seg = segment_map(grid, model, resolution, orientations=orientations, dtype=dtype)
         seg_time += time.perf_counter() - t0
-        valid = gt != IGNORE
-        y = (gt[valid] == 1).astype(np.int64)
-        prob = np.where(np.isnan(seg.data), 0.5, seg.data)[valid]
-        occ = grid.trinary()[valid]
+        y, prob = valid_cells(seg.data, gt)
+        occ = grid.trinary()[gt != IGNORE]
         all_labels.append(y)
         model_scores.append(prob)
         occ_scores.append(occ)

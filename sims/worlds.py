@@ -296,6 +296,26 @@ def _wall_pose(seg: _Segment, t: float, depth: float) -> tuple[float, float, flo
     return (px + seg.nx * off, py + seg.ny * off, theta)
 
 
+def _outer_walls(W: float, H: float) -> tuple[list[Part], list[_Segment]]:
+    """The four outer walls of a W x H room and their inner faces (south, north, west, east)."""
+    from sims.geometry import box
+
+    t, z = WALL_THICKNESS, WALL_HEIGHT
+    walls = [
+        box("wall_south", W / 2, t / 2, W, t, 0, z),
+        box("wall_north", W / 2, H - t / 2, W, t, 0, z),
+        box("wall_west", t / 2, H / 2, t, H - 2 * t, 0, z),
+        box("wall_east", W - t / 2, H / 2, t, H - 2 * t, 0, z),
+    ]
+    faces = [
+        _Segment(t, t, W - t, t, 0, 1),
+        _Segment(t, H - t, W - t, H - t, 0, -1),
+        _Segment(t, t, t, H - t, 1, 0),
+        _Segment(W - t, t, W - t, H - t, -1, 0),
+    ]
+    return walls, faces
+
+
 def _room_shell(
     category: str, rng: np.random.Generator
 ) -> tuple[float, float, list[Part], list[_Segment]]:
@@ -306,18 +326,7 @@ def _room_shell(
     W = round(float(rng.uniform(wl, wh)), 2)
     H = round(float(rng.uniform(hl, hh)), 2)
     t, z = WALL_THICKNESS, WALL_HEIGHT
-    walls = [
-        box("wall_south", W / 2, t / 2, W, t, 0, z),
-        box("wall_north", W / 2, H - t / 2, W, t, 0, z),
-        box("wall_west", t / 2, H / 2, t, H - 2 * t, 0, z),
-        box("wall_east", W - t / 2, H / 2, t, H - 2 * t, 0, z),
-    ]
-    segs = [
-        _Segment(t, t, W - t, t, 0, 1),
-        _Segment(t, H - t, W - t, H - t, 0, -1),
-        _Segment(t, t, t, H - t, 1, 0),
-        _Segment(W - t, t, W - t, H - t, -1, 0),
-    ]
+    walls, segs = _outer_walls(W, H)
     # A partition parallel to the longer side cuts off a hallway (or an entry zone) with one
     # or two doorways; furniture may stand against it, never in front of a doorway.
     horizontal = W >= H
@@ -487,13 +496,8 @@ def fig1_office() -> World:
     from sims.geometry import box, cylinder
 
     rng = np.random.default_rng(np.random.SeedSequence([1, 0xF161]))
-    W, H, t, z = 9.0, 9.0, WALL_THICKNESS, WALL_HEIGHT
-    walls = [
-        box("wall_south", W / 2, t / 2, W, t, 0, z),
-        box("wall_north", W / 2, H - t / 2, W, t, 0, z),
-        box("wall_west", t / 2, H / 2, t, H - 2 * t, 0, z),
-        box("wall_east", W - t / 2, H / 2, t, H - 2 * t, 0, z),
-    ]
+    W, H = 9.0, 9.0
+    walls, faces = _outer_walls(W, H)
     placer = _Placer(width=W, height=H, walls=walls)
 
     def meeting_table() -> Built:
@@ -521,10 +525,7 @@ def fig1_office() -> World:
         tables.append((placer.items[-1], built))
     for item, built in (tables[0], tables[2]):
         _place_chairs_around(placer, item, built, rng, 2)
-    desk_segments = [
-        _Segment(t, t, W - t, t, 0, 1),
-        _Segment(t, H - t, W - t, H - t, 0, -1),
-    ]
+    desk_segments = faces[:2]  # south and north
     for seg, tpos in ((desk_segments[0], 0.15), (desk_segments[1], 0.85)):
         built = build("desk", rng)
         if placer.try_place("desk", built, _wall_pose(seg, tpos, built.depth), gap=0.0):
