@@ -249,9 +249,25 @@ class PluginConfig:
             if key not in param_names:
                 raise _unknown_key(key, [*_PLUGIN_KEYS, *param_names], path, source)
         params = from_dict(layer_cls.Params, rest, path=path, source=source)
+        params = _resolve_paths(params, source)
         return cls(
             name=name, type=type_name, enabled=enabled, combination=combination, params=params
         )
+
+
+def _resolve_paths(params: Any, source: str) -> Any:
+    """Relative paths named in the Params' ``path_fields`` are relative to the config file,
+    as map_server resolves a map's image against its yaml."""
+    names = getattr(type(params), "path_fields", ())
+    base = Path(source).parent
+    if not names or not Path(source).is_file():
+        return params
+    changes = {}
+    for name in names:
+        value = getattr(params, name)
+        if isinstance(value, str) and value and not Path(value).is_absolute():
+            changes[name] = str(base / value)
+    return dataclasses.replace(params, **changes) if changes else params
 
 
 def _default_plugins() -> tuple[PluginConfig, ...]:

@@ -11,10 +11,11 @@ changed map is re-segmented only inside the window its changed cells can influen
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 
@@ -56,6 +57,8 @@ class LearnedParams:
     online_steps: int = 150
     #: Segment under bf16 autocast (faster on AMX CPUs); fp32 otherwise.
     bf16: bool = False
+    #: Fields holding paths, resolved against the config file by navstack.config.
+    path_fields: ClassVar[tuple[str, ...]] = ("model",)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold <= 1.0:
@@ -124,7 +127,11 @@ class LearnedLayer(Layer):
             return
         self.experience.append(example)
         if example.label == 1 and self._grid is not None:
-            self._learner.submit(self.model, self.experience, self._grid)
+            model = self.model  # loads the checkpoint (and its resolution) on first use
+            self._learner.params = dataclasses.replace(
+                self._learner.params, resolution=self._model_resolution
+            )
+            self._learner.submit(model, self.experience, self._grid)
             self.poll_model()
 
     def poll_model(self) -> bool:

@@ -34,21 +34,31 @@ class OnlineParams:
     batch_size: int = 32
     collision_weight: float = 2.0
     seed: int = 0
+    #: Metres per cell the network works at (patches are cut at it); None = the map's.
+    resolution: float | None = None
 
 
 def experience_patches(
-    examples: Sequence[CollisionExample], grid: OccupancyGrid, n: int
+    examples: Sequence[CollisionExample],
+    grid: OccupancyGrid,
+    n: int,
+    resolution: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(N, n, n) patches and (N,) labels of experience examples on the robot's map.
+    """(N, n, n) patches and (N,) labels of experience examples on the robot's map, at the
+    model's ``resolution`` (the map's own when None), as segmentation resamples it.
 
     A bump is oriented into the obstacle (DESIGN.md 6); a free example keeps the robot's
     heading, which is what ``CollisionExample.theta`` gives for both.
     """
     from navstack.learning.patches import extract_patches
+    from navstack.learning.segmentation import resample_trinary
 
+    trinary, info = grid.trinary(), grid.info
+    if resolution is not None:
+        trinary, info = resample_trinary(trinary, info, resolution)
     poses = np.array([[e.point[0], e.point[1], e.theta] for e in examples], dtype=np.float64)
     labels = np.array([e.label for e in examples], dtype=np.int64)
-    return extract_patches(grid.trinary(), grid.info, poses.reshape(-1, 3), n), labels
+    return extract_patches(trinary, info, poses.reshape(-1, 3), n), labels
 
 
 def fine_tune(
@@ -61,7 +71,7 @@ def fine_tune(
     new = copy.deepcopy(model)
     if not examples:
         return new
-    x, y = experience_patches(examples, grid, int(model.input_size))
+    x, y = experience_patches(examples, grid, int(model.input_size), params.resolution)
     xt = torch.from_numpy(x).unsqueeze(1)
     yt = torch.from_numpy(y)
     weight = torch.tensor([1.0, params.collision_weight])

@@ -241,3 +241,15 @@ def test_a_smoother_rate_other_than_the_controller_rate_is_refused(tmp_path):
     path.write_text("controller:\n  controller_frequency: 20.0\n")
     with pytest.raises(ConfigError, match="smoother.rate_hz"):
         load_config(path)
+
+
+def test_a_relative_model_path_is_relative_to_the_config_file(tmp_path):
+    sub = tmp_path / "cfg"
+    sub.mkdir()
+    path = sub / "l.yaml"
+    path.write_text(
+        "costmap:\n  plugins:\n    - {name: s, type: static}\n"
+        "    - {name: l, type: learned, model: models/m}\n"
+    )
+    learned = load_config(path).costmap.plugins[1].params
+    assert learned.model == str(sub / "models" / "m")
