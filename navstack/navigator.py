@@ -137,6 +137,10 @@ class Navigator:
     def bumper_layers(self) -> list:
         return list(self._bumper_layers)
 
+    @property
+    def learned_layers(self) -> list:
+        return list(self.costmap.layers_of_type("learned"))
+
     def set_goal(self, goal_xy: tuple[float, float]) -> None:
         """Start navigating to ``goal_xy``; counters and the path start afresh."""
         self.goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
@@ -221,9 +225,7 @@ class Navigator:
                 direction=tuple(b.direction),
                 world=self.world_name,
             )
-            self.experience.add(example)
-            for layer in self._learners:
-                layer.observe(example)
+            self._remember(example)
         self.state.collisions += len(bumps)
         self._recorded = bumps
         self._set(0.0, 0.0, direct=True)
@@ -384,13 +386,13 @@ class Navigator:
                 label=0,
                 world=self.world_name,
             )
-            self.experience.add(example)
-            for layer in self._learners:
-                layer.observe(example)
+            self._remember(example)
 
-    @property
-    def learned_layers(self) -> list:
-        return list(self.costmap.layers_of_type("learned"))
+    def _remember(self, example: CollisionExample) -> None:
+        """Keep an example in the experience store and show it to the online learners."""
+        self.experience.add(example)
+        for layer in self._learners:
+            layer.observe(example)
 
     def _set(self, v: float, w: float, *, direct: bool) -> None:
         self._cmd = (float(v), float(w))
