@@ -8,11 +8,17 @@ reads it to retrain or fine-tune the learned-collision model.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from navstack.errors import NavstackError
+
+#: Seconds of collision-free driving between two pairs of free examples (paper IV-A).
+FREE_SAMPLE_PERIOD = 1.0
 
 
 @dataclass(frozen=True)
@@ -29,9 +35,22 @@ class CollisionExample:
     @property
     def theta(self) -> float:
         """Orientation of the example: the direction into the obstacle (DESIGN.md 6)."""
-        import math
-
         return math.atan2(self.direction[1], self.direction[0])
+
+
+def free_points(
+    x: float, y: float, theta: float, radius: float, rng: np.random.Generator
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The two free examples of a collision-free second of driving (DESIGN.md 6), world xy.
+
+    The robot's front point (``radius`` ahead along ``theta``) and a uniform random point
+    inside its footprint; both are labelled free with the robot's heading. The one rule for
+    the navigator's online experience and for simulated data collection alike.
+    """
+    c, s = math.cos(theta), math.sin(theta)
+    rho = radius * math.sqrt(float(rng.uniform()))
+    phi = float(rng.uniform(-math.pi, math.pi))
+    return (x + radius * c, y + radius * s), (x + rho * math.cos(phi), y + rho * math.sin(phi))
 
 
 class ExperienceStore:
