@@ -2,53 +2,57 @@
 
 - :mod:`~navstack.learning.models`: the dilated FCN LeNet and the LeNet baselines.
 - :mod:`~navstack.learning.patches`: rotated occupancy patches around poses (DESIGN.md 3).
+- :mod:`~navstack.learning.dataset`: collision-example datasets (table, maps, splits).
+- :mod:`~navstack.learning.training`: training on patches, the paper's way.
 - :mod:`~navstack.learning.segmentation`: whole-map segmentation at 8 orientations.
+- :mod:`~navstack.learning.resample`: maps to and from the model's resolution.
 - :mod:`~navstack.learning.checkpoint`: ``config.yml`` + ``model.pkl`` checkpoints.
 - :mod:`~navstack.learning.metrics`: precision, recall and average precision (Table I).
+- :mod:`~navstack.learning.online`: fine-tuning on the robot's own experience.
+
+The names below import lazily: importing the package, :mod:`~navstack.learning.dataset`,
+:mod:`~navstack.learning.patches`, :mod:`~navstack.learning.resample` or
+:mod:`~navstack.learning.metrics` does not import torch (data-collection workers never
+need it); the first use of a torch-backed name does.
 """
 
-from navstack.learning.checkpoint import ModelConfig, load_checkpoint, save_checkpoint
-from navstack.learning.metrics import (
-    average_precision,
-    evaluate_map,
-    precision_recall_at,
-)
-from navstack.learning.models import (
-    MODEL_TYPES,
-    CollisionNet,
-    DilatedFCNLeNet,
-    FCNLeNet,
-    LeNetPatch,
-    build_model,
-)
-from navstack.learning.patches import extract_patches
-from navstack.learning.segmentation import (
-    classify_patches,
-    influence_radius,
-    segment,
-    segment_map,
-    segment_orientations,
-    segment_window,
-)
+from __future__ import annotations
 
-__all__ = [
-    "MODEL_TYPES",
-    "CollisionNet",
-    "DilatedFCNLeNet",
-    "FCNLeNet",
-    "LeNetPatch",
-    "ModelConfig",
-    "average_precision",
-    "build_model",
-    "classify_patches",
-    "evaluate_map",
-    "extract_patches",
-    "influence_radius",
-    "load_checkpoint",
-    "precision_recall_at",
-    "save_checkpoint",
-    "segment",
-    "segment_map",
-    "segment_orientations",
-    "segment_window",
-]
+import importlib
+from typing import Any
+
+_LAZY = {
+    "MODEL_TYPES": "navstack.learning.models",
+    "CollisionNet": "navstack.learning.models",
+    "DilatedFCNLeNet": "navstack.learning.models",
+    "FCNLeNet": "navstack.learning.models",
+    "LeNetPatch": "navstack.learning.models",
+    "build_model": "navstack.learning.models",
+    "ModelConfig": "navstack.learning.checkpoint",
+    "load_checkpoint": "navstack.learning.checkpoint",
+    "save_checkpoint": "navstack.learning.checkpoint",
+    "average_precision": "navstack.learning.metrics",
+    "evaluate_map": "navstack.learning.metrics",
+    "precision_recall_at": "navstack.learning.metrics",
+    "extract_patches": "navstack.learning.patches",
+    "classify_patches": "navstack.learning.segmentation",
+    "influence_radius": "navstack.learning.segmentation",
+    "segment": "navstack.learning.segmentation",
+    "segment_map": "navstack.learning.segmentation",
+    "segment_orientations": "navstack.learning.segmentation",
+    "segment_window": "navstack.learning.segmentation",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value  # later look-ups skip __getattr__
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

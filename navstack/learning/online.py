@@ -4,10 +4,10 @@ The paper integrates new bumps by adding them 100 times to the training set and 
 from scratch (``navstack retrain``). On the robot that is too slow to do after every bump, so
 :class:`OnlineLearner` fine-tunes a copy of the current network on the experience gathered so
 far (bumps as collisions, collision-free driving as free examples, on the robot's own map)
-with the paper's weighted loss, a few hundred SGD steps at a small learning rate, and hands
-the new network over when it is ready. In ``background`` mode this runs in a thread and the
-learned layer swaps the network in between two control cycles; ``sync`` mode fine-tunes in
-the caller, so closed-loop runs stay reproducible.
+with the paper's weighted loss, ``OnlineParams.steps`` SGD steps (150) at a small learning
+rate, and hands the new network over when it is ready. In ``background`` mode this runs in a
+thread and the learned layer swaps the network in between two control cycles; ``sync`` mode
+fine-tunes in the caller, so closed-loop runs stay reproducible.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ import torch.nn.functional as F
 
 from navstack.experience import CollisionExample
 from navstack.grid import OccupancyGrid
+from navstack.learning.patches import extract_patches
+from navstack.learning.resample import resample_trinary
 
 
 @dataclass(frozen=True)
@@ -50,9 +52,6 @@ def experience_patches(
     A bump is oriented into the obstacle (DESIGN.md 6); a free example keeps the robot's
     heading, which is what ``CollisionExample.theta`` gives for both.
     """
-    from navstack.learning.patches import extract_patches
-    from navstack.learning.segmentation import resample_trinary
-
     trinary, info = grid.trinary(), grid.info
     if resolution is not None:
         trinary, info = resample_trinary(trinary, info, resolution)

@@ -52,18 +52,14 @@ def snap_trig(angle: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return c, s
 
 
-def gather_cells(padded: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Values of the map cells containing continuous map points (x, y) in cell units.
-
-    ``padded`` is :func:`padded_map` output; x, y are float arrays of any (equal) shape,
-    measured in cells from the map's lower-left corner (cell [r, c] spans [c, c+1) x [r, r+1)).
-    Points off the map read UNKNOWN. Returns float32 of the same shape.
-    """
-    return gather_cells_framed(padded, np.asarray(x) + 1.0, np.asarray(y) + 1.0)
-
-
 def gather_cells_framed(padded: np.ndarray, xf: np.ndarray, yf: np.ndarray) -> np.ndarray:
-    """:func:`gather_cells` for coordinates already shifted by +1 into the frame."""
+    """Values of the map cells containing continuous map points, in the frame of ``padded``.
+
+    ``padded`` is :func:`padded_map` output; ``xf``, ``yf`` are float arrays of broadcastable
+    shape, measured in cells from the map's lower-left corner plus 1 for the frame (map cell
+    [r, c] spans [c + 1, c + 2) x [r + 1, r + 2)). Points off the map read UNKNOWN. Returns
+    float32 of the broadcast shape.
+    """
     rows, cols = padded.shape
     xf, yf = np.broadcast_arrays(xf, yf)
     # Truncation equals floor wherever the result is >= 0, and everything that truncates

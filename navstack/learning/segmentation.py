@@ -28,21 +28,24 @@ point. "Rotating back" reads, for each map cell, the lattice point nearest its c
 
 The per-cell maximum over orientations is the result; cells UNKNOWN in the map are NaN.
 Big canvases are cut into tiles (exact: the networks are translation equivariant; tiles start
-at multiples of the pooled FCN's stride 4 and overlap it by one output).
+at multiples of the pooled FCN's stride 4 and overlap it by one output). Windows of the map
+are :class:`navstack.costmap.CellWindow`; a map at another resolution than the model's is
+resampled by :mod:`navstack.learning.resample` (:func:`segment_map`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from navstack.costmap import CellWindow
 from navstack.grid import UNKNOWN, GridInfo, OccupancyGrid
 from navstack.learning.models import CollisionNet
 from navstack.learning.patches import gather_cells_framed, padded_map, snap_trig
+from navstack.learning.resample import resample_back, resample_trinary
 
 #: Output cells per tile side when a canvas is cut into tiles (a multiple of 4).
 DEFAULT_TILE = 256
@@ -167,45 +170,21 @@ def classify_patches(
     return out
 
 
-@dataclass(frozen=True)
-class _Window:
-    row0: int
-    row1: int
-    col0: int
-    col1: int
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (self.row1 - self.row0, self.col1 - self.col0)
-
-
-def _window(window: object, shape: tuple[int, int]) -> _Window:
-    """A (row0, row1, col0, col1) tuple, an object with those attributes (CellWindow) or a
-    pair of slices -> a validated in-bounds, non-empty window."""
-    if all(hasattr(window, a) for a in ("row0", "row1", "col0", "col1")):
-        vals = (window.row0, window.row1, window.col0, window.col1)  # type: ignore[attr-defined]
-    elif (
-        isinstance(window, Sequence)
-        and len(window) == 2
-        and all(isinstance(s, slice) for s in window)
-    ):
-        rs, cs = window
-        r = range(shape[0])[rs]
-        c = range(shape[1])[cs]
-        if r.step != 1 or c.step != 1:
-            raise ValueError(f"window slices must have step 1, got {window!r}")
-        vals = (r.start, r.stop, c.start, c.stop)
-    elif isinstance(window, Sequence) and len(window) == 4:
-        vals = tuple(window)
-    else:
-        raise ValueError(f"window must be (row0, row1, col0, col1) or two slices, got {window!r}")
-    r0, r1, c0, c1 = (int(v) for v in vals)
+def _check_window(window: CellWindow | None, shape: tuple[int, int]) -> CellWindow:
+    """``window`` (the whole map when None) validated: non-empty and inside a map of ``shape``."""
+    if window is None:
+        return CellWindow(0, shape[0], 0, shape[1])
+    if not isinstance(window, CellWindow):
+        raise TypeError(
+            f"window must be a navstack.costmap.CellWindow or None, got {type(window).__name__}"
+        )
+    r0, r1, c0, c1 = window.row0, window.row1, window.col0, window.col1
     if not (0 <= r0 < r1 <= shape[0] and 0 <= c0 < c1 <= shape[1]):
         raise ValueError(
             f"window rows {r0}:{r1}, cols {c0}:{c1} must be non-empty and inside the "
             f"{shape[0]} x {shape[1]} map"
         )
-    return _Window(r0, r1, c0, c1)
+    return window
 
 
 @dataclass
@@ -217,7 +196,7 @@ class _Canvas:
     out_v: np.ndarray  # (h, w) int64 output col
 
 
-def _canvas(padded: np.ndarray, n: int, phi: float, win: _Window) -> _Canvas:
+def _canvas(padded: np.ndarray, n: int, phi: float, win: CellWindow) -> _Canvas:
     """The rotated-lattice canvas of heading ``phi`` covering the cells of ``win``."""
     c = n // 2
     cs, sn = (float(v) for v in snap_trig(phi))
@@ -235,7 +214,9 @@ def _canvas(padded: np.ndarray, n: int, phi: float, win: _Window) -> _Canvas:
     return _Canvas(gather_cells_framed(padded, xf, yf), ua - u_lo, vb - v_lo)
 
 
-def rotated_canvas(trinary: np.ndarray, n: int, angle: float, window: object = None) -> np.ndarray:
+def rotated_canvas(
+    trinary: np.ndarray, n: int, angle: float, window: CellWindow | None = None
+) -> np.ndarray:
     """(Hc, Wc) float32: the map rotated for heading ``angle`` (radians, map frame) and
     padded with UNKNOWN, as the FCN sees it for the cells of ``window`` (whole map by default).
 
@@ -248,7 +229,7 @@ def rotated_canvas(trinary: np.ndarray, n: int, angle: float, window: object = N
     t = np.asarray(trinary, dtype=np.float32)
     if t.ndim != 2:
         raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
-    win = _window((0, t.shape[0], 0, t.shape[1]) if window is None else window, t.shape)
+    win = _check_window(window, t.shape)
     return _canvas(padded_map(t), int(n), float(angle), win).values
 
 
@@ -297,7 +278,7 @@ def segment_orientations(
     trinary: np.ndarray,
     *,
     orientations: int = 8,
-    window: object = None,
+    window: CellWindow | None = None,
     device: str | torch.device | None = None,
     dtype: DtypeLike = torch.float32,
     tile: int = DEFAULT_TILE,
@@ -305,13 +286,14 @@ def segment_orientations(
     """(K, h, w) float32 collision probability per orientation k * 360 / K degrees for the
     cells of ``window`` (the whole map by default), unknown cells not masked.
 
-    Entry ``[k, r, c]`` is the network's output for the pose at cell [row0 + r, col0 + c]
-    with map-frame heading ``orientation_angles(K)[k]`` (module docstring for the lattice).
+    Entry ``[k, r, c]`` is the network's output for the pose at cell ``[window.row0 + r,
+    window.col0 + c]`` with map-frame heading ``orientation_angles(K)[k]`` (module docstring
+    for the lattice).
     """
     t = np.asarray(trinary, dtype=np.float32)
     if t.ndim != 2:
         raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
-    win = _window((0, t.shape[0], 0, t.shape[1]) if window is None else window, t.shape)
+    win = _check_window(window, t.shape)
     run = _Runner(model, device, dtype)
     padded = padded_map(t)
     n = model.input_size
@@ -352,21 +334,21 @@ def segment(
 def segment_window(
     model: CollisionNet,
     grid_trinary: np.ndarray,
-    window: object,
+    window: CellWindow | None,
     *,
     orientations: int = 8,
     device: str | torch.device | None = None,
     dtype: DtypeLike = torch.float32,
     tile: int = DEFAULT_TILE,
 ) -> np.ndarray:
-    """(row1 - row0, col1 - col0) float32 segmentation of the cells of ``window`` only,
-    equal to ``segment(model, grid_trinary)[window]``: the canvases read the whole map
-    around the window and share the full map's lattice. ``window`` is (row0, row1, col0,
-    col1), a ``CellWindow`` or a pair of slices; ``None`` is the whole map."""
+    """``window.shape`` float32 segmentation of the cells of ``window`` only, equal to
+    ``segment(model, grid_trinary)[window.slices]``: the canvases read the whole map around
+    the window and share the full map's lattice. ``window`` must be non-empty and inside the
+    map (ValueError otherwise); ``None`` is the whole map."""
     t = np.asarray(grid_trinary, dtype=np.float32)
     if t.ndim != 2:
         raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
-    win = _window((0, t.shape[0], 0, t.shape[1]) if window is None else window, t.shape)
+    win = _check_window(window, t.shape)
     probs = segment_orientations(
         model,
         t,
@@ -376,73 +358,8 @@ def segment_window(
         dtype=dtype,
         tile=tile,
     ).max(axis=0)
-    probs[_unknown(t[win.row0 : win.row1, win.col0 : win.col1])] = np.nan
+    probs[_unknown(t[win.slices])] = np.nan
     return probs
-
-
-# -- resolution --------------------------------------------------------------------------------
-
-
-def _same_resolution(a: float, b: float) -> bool:
-    return abs(a - b) <= 1e-9 * max(a, b)
-
-
-def resampled_info(info: GridInfo, resolution: float) -> GridInfo:
-    """The grid at ``resolution`` with the same origin covering (at least) ``info``'s extent."""
-    if not resolution > 0:
-        raise ValueError(f"resolution must be > 0, got {resolution!r}")
-    scale = info.resolution / resolution
-    return GridInfo(
-        resolution=float(resolution),
-        width=max(1, math.ceil(info.width * scale - 1e-9)),
-        height=max(1, math.ceil(info.height * scale - 1e-9)),
-        origin_x=info.origin_x,
-        origin_y=info.origin_y,
-        origin_yaw=info.origin_yaw,
-    )
-
-
-def resample_trinary(
-    trinary: np.ndarray, info: GridInfo, resolution: float
-) -> tuple[np.ndarray, GridInfo]:
-    """A trinary map resampled to ``resolution`` by nearest neighbour: each new cell takes
-    the old cell containing its centre (UNKNOWN past the old extent). Exact duplication when
-    the old resolution is an integer multiple of the new one."""
-    new = resampled_info(info, resolution)
-    if _same_resolution(info.resolution, resolution):
-        return np.asarray(trinary, dtype=np.float32).copy(), new
-    ratio = resolution / info.resolution
-    y = (np.arange(new.height) + 0.5) * ratio
-    x = (np.arange(new.width) + 0.5) * ratio
-    out = gather_cells_framed(padded_map(trinary), x[None, :] + 1.0, y[:, None] + 1.0)
-    return out, new
-
-
-def resample_back(values: np.ndarray, new: GridInfo, info: GridInfo) -> np.ndarray:
-    """(new rows, new cols) probabilities on ``new`` -> (rows, cols) on ``info`` (same origin):
-    each cell takes the max over the ``new`` cells whose centres fall inside it (conservative
-    for collisions), or, where none does, the ``new`` cell containing its centre."""
-    v = np.asarray(values, dtype=np.float32)
-    if _same_resolution(info.resolution, new.resolution) and v.shape == info.shape:
-        return v.copy()
-    ratio = new.resolution / info.resolution
-    # nearest: the new cell containing each old centre
-    ry = np.minimum(((np.arange(info.height) + 0.5) / ratio).astype(np.int64), new.height - 1)
-    rx = np.minimum(((np.arange(info.width) + 0.5) / ratio).astype(np.int64), new.width - 1)
-    out = v[ry[:, None], rx[None, :]].copy()
-    # max over new centres inside each old cell
-    oy = ((np.arange(new.height) + 0.5) * ratio).astype(np.int64)
-    ox = ((np.arange(new.width) + 0.5) * ratio).astype(np.int64)
-    keep_y, keep_x = oy < info.height, ox < info.width
-    vv = v[np.ix_(keep_y, keep_x)]
-    oyy, oxx = np.meshgrid(oy[keep_y], ox[keep_x], indexing="ij")
-    acc = np.full(info.shape, -np.inf, dtype=np.float32)
-    np.fmax.at(acc, (oyy.ravel(), oxx.ravel()), vv.ravel())
-    hit = np.zeros(info.shape, dtype=bool)
-    hit[oyy.ravel(), oxx.ravel()] = True
-    out[hit] = acc[hit]
-    out[np.isneginf(out)] = np.nan
-    return out
 
 
 def segment_map(
@@ -458,9 +375,10 @@ def segment_map(
     """Collision-probability grid of an occupancy map, on the map's own grid.
 
     The map's trinary view (map_server thresholds) is resampled to ``model_resolution`` by
-    nearest neighbour when it differs (:func:`resample_trinary`), segmented, and brought back
-    with :func:`resample_back` (max over the model cells inside each map cell); cells unknown
-    in the map are NaN. ``meta`` records the model and the settings.
+    nearest neighbour when it differs (:func:`~navstack.learning.resample.resample_trinary`),
+    segmented, and brought back with :func:`~navstack.learning.resample.resample_back` (max
+    over the model cells inside each map cell); cells unknown in the map are NaN. ``meta``
+    records the model and the settings.
     """
     trinary = grid.trinary()
     work, work_info = resample_trinary(trinary, grid.info, model_resolution)

@@ -3,8 +3,9 @@
 Weighted cross-entropy (collision weight 2), plain SGD, learning rate 0.025 halved after each
 epoch, 10 epochs, mini-batches of 32, nothing augmented. The network is trained on patches
 (one output per patch) and, being fully convolutional, segments whole maps afterwards.
-bf16 autocast on the CPU is optional: several times faster on AMX machines; the weights stay
-fp32 and the accuracy is checked on the validation set like any other run.
+bf16 autocast on the CPU (``TrainParams.bf16``, on by default) is several times faster on AMX
+machines; the weights stay fp32 and the accuracy is checked on the validation set like any
+other run.
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ import torch
 import torch.nn.functional as F
 
 from navstack.errors import ConfigError
+from navstack.learning.checkpoint import ModelConfig, save_checkpoint
 from navstack.learning.dataset import CollisionDataset
+from navstack.learning.metrics import average_precision, precision_recall_at
 from navstack.learning.models import build_model, canonical_model_type, check_input_size
 
 
@@ -153,8 +156,6 @@ def _train(
             "patches_per_s": seen / max(time.perf_counter() - t0, 1e-9),
         }
         if val_codes is not None:
-            from navstack.learning.metrics import average_precision, precision_recall_at
-
             scores = predict_patches(model, val_codes, bf16=params.bf16)
             vl = val_set.labels
             rec["val_ap"] = average_precision(vl, scores)
@@ -214,8 +215,6 @@ def train_to_directory(
     The checkpoint records the resolution of the dataset's maps, which the network learned at
     (``resolution`` must agree when given; it is the fallback for a dataset without maps).
     """
-    from navstack.learning.checkpoint import ModelConfig, save_checkpoint
-
     out = Path(out)
     resolutions = {round(g.info.resolution, 9) for g in train_set.maps.values()}
     if len(resolutions) > 1:

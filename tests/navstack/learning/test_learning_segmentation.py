@@ -18,11 +18,11 @@ from learning_helpers import (
 from navstack.costmap import CellWindow
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.learning.patches import extract_patches
+from navstack.learning.resample import resample_trinary
 from navstack.learning.segmentation import (
     classify_patches,
     influence_radius,
     orientation_angles,
-    resample_trinary,
     rotated_canvas,
     segment,
     segment_map,
@@ -130,35 +130,57 @@ def test_four_orientations_are_the_right_angles_of_eight():
 
 @pytest.mark.parametrize(
     "window",
-    [(0, 7, 0, 9), (8, 19, 11, 30), (20, 26, 28, 33), (13, 14, 2, 3), CellWindow(3, 25, 4, 20)],
+    [
+        CellWindow(0, 7, 0, 9),
+        CellWindow(8, 19, 11, 30),
+        CellWindow(20, 26, 28, 33),
+        CellWindow(13, 14, 2, 3),
+        CellWindow(3, 25, 4, 20),
+    ],
 )
 def test_segment_window_equals_the_full_segmentation_over_the_window(window):
     t = random_trinary(26, 33, seed=10)
     model = seeded_model("dilated_fcn_lenet", N, seed=11, gain=2.0)
     full = segment(model, t)
-    r0, r1, c0, c1 = (
-        (window.row0, window.row1, window.col0, window.col1)
-        if isinstance(window, CellWindow)
-        else window
-    )
     part = segment_window(model, t, window)
-    ref = full[r0:r1, c0:c1]
+    ref = full[window.slices]
+    assert part.shape == window.shape
     assert np.array_equal(np.isnan(part), np.isnan(ref))
     np.testing.assert_allclose(part, ref, atol=1e-5, rtol=0)
 
 
-def test_segment_window_accepts_slices():
+def test_segment_window_of_none_is_the_whole_map():
     t = random_trinary(12, 15, seed=12)
     model = seeded_model("dilated_fcn_lenet", N, seed=13)
-    a = segment_window(model, t, (slice(2, 9), slice(4, 12)))
-    np.testing.assert_array_equal(a, segment_window(model, t, (2, 9, 4, 12)))
+    whole = segment_window(model, t, None)
+    np.testing.assert_array_equal(whole, segment_window(model, t, CellWindow(0, 12, 0, 15)))
+    np.testing.assert_array_equal(whole, segment(model, t))
 
 
-@pytest.mark.parametrize("window", [(0, 0, 0, 5), (0, 5, 3, 40), (-1, 4, 0, 4)])
+def test_a_windowed_canvas_is_the_whole_map_canvas_for_the_whole_map():
+    t = random_trinary(9, 14, seed=5)
+    for phi in orientation_angles(8):
+        np.testing.assert_array_equal(
+            rotated_canvas(t, N, phi, CellWindow(0, 9, 0, 14)), rotated_canvas(t, N, phi)
+        )
+
+
+@pytest.mark.parametrize(
+    "window", [CellWindow(0, 0, 0, 5), CellWindow(0, 5, 3, 40), CellWindow(-1, 4, 0, 4)]
+)
 def test_a_window_outside_or_empty_is_a_value_error(window):
     model = seeded_model("dilated_fcn_lenet", N)
     with pytest.raises(ValueError, match="window"):
         segment_window(model, random_trinary(10, 10), window)
+
+
+@pytest.mark.parametrize("window", [(2, 9, 4, 12), (slice(2, 9), slice(4, 12))])
+def test_a_window_must_be_a_cell_window(window):
+    model = seeded_model("dilated_fcn_lenet", N)
+    with pytest.raises(TypeError, match="CellWindow"):
+        segment_window(model, random_trinary(12, 15), window)
+    with pytest.raises(TypeError, match="CellWindow"):
+        rotated_canvas(random_trinary(12, 15), N, 0.0, window)
 
 
 @pytest.mark.parametrize("orientations", [4, 8])

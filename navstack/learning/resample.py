@@ -1,0 +1,79 @@
+"""Nearest-neighbour resampling of trinary maps between map and model resolution (no torch).
+
+A collision network works at the resolution it was trained at (``resolution`` in its
+checkpoint). :func:`resample_trinary` brings a map to it, keeping the origin; after
+segmentation :func:`resample_back` returns the probabilities to the map's own grid, taking the
+max over the model cells inside each map cell (conservative for collisions).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from navstack.grid import GridInfo
+from navstack.learning.patches import gather_cells_framed, padded_map
+
+
+def _same_resolution(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-9 * max(a, b)
+
+
+def resampled_info(info: GridInfo, resolution: float) -> GridInfo:
+    """The grid at ``resolution`` with the same origin covering (at least) ``info``'s extent."""
+    if not resolution > 0:
+        raise ValueError(f"resolution must be > 0, got {resolution!r}")
+    scale = info.resolution / resolution
+    return GridInfo(
+        resolution=float(resolution),
+        width=max(1, math.ceil(info.width * scale - 1e-9)),
+        height=max(1, math.ceil(info.height * scale - 1e-9)),
+        origin_x=info.origin_x,
+        origin_y=info.origin_y,
+        origin_yaw=info.origin_yaw,
+    )
+
+
+def resample_trinary(
+    trinary: np.ndarray, info: GridInfo, resolution: float
+) -> tuple[np.ndarray, GridInfo]:
+    """(float32 map, its grid) of a trinary map resampled to ``resolution`` by nearest
+    neighbour: each new cell takes the old cell containing its centre (UNKNOWN past the old
+    extent). Exact duplication when the old resolution is an integer multiple of the new
+    one; a copy when they are the same."""
+    new = resampled_info(info, resolution)
+    if _same_resolution(info.resolution, resolution):
+        return np.asarray(trinary, dtype=np.float32).copy(), new
+    ratio = resolution / info.resolution
+    y = (np.arange(new.height) + 0.5) * ratio
+    x = (np.arange(new.width) + 0.5) * ratio
+    out = gather_cells_framed(padded_map(trinary), x[None, :] + 1.0, y[:, None] + 1.0)
+    return out, new
+
+
+def resample_back(values: np.ndarray, new: GridInfo, info: GridInfo) -> np.ndarray:
+    """(new rows, new cols) probabilities on ``new`` -> (rows, cols) on ``info`` (same origin):
+    each cell takes the max over the ``new`` cells whose centres fall inside it (conservative
+    for collisions), or, where none does, the ``new`` cell containing its centre."""
+    v = np.asarray(values, dtype=np.float32)
+    if _same_resolution(info.resolution, new.resolution) and v.shape == info.shape:
+        return v.copy()
+    ratio = new.resolution / info.resolution
+    # nearest: the new cell containing each old centre
+    ry = np.minimum(((np.arange(info.height) + 0.5) / ratio).astype(np.int64), new.height - 1)
+    rx = np.minimum(((np.arange(info.width) + 0.5) / ratio).astype(np.int64), new.width - 1)
+    out = v[ry[:, None], rx[None, :]].copy()
+    # max over new centres inside each old cell
+    oy = ((np.arange(new.height) + 0.5) * ratio).astype(np.int64)
+    ox = ((np.arange(new.width) + 0.5) * ratio).astype(np.int64)
+    keep_y, keep_x = oy < info.height, ox < info.width
+    vv = v[np.ix_(keep_y, keep_x)]
+    oyy, oxx = np.meshgrid(oy[keep_y], ox[keep_x], indexing="ij")
+    acc = np.full(info.shape, -np.inf, dtype=np.float32)
+    np.fmax.at(acc, (oyy.ravel(), oxx.ravel()), vv.ravel())
+    hit = np.zeros(info.shape, dtype=bool)
+    hit[oyy.ravel(), oxx.ravel()] = True
+    out[hit] = acc[hit]
+    out[np.isneginf(out)] = np.nan
+    return out
