@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sims.collection import collect, collect_world
+from sims.collection import collect
+from sims.driving import collect_world
 from sims.physics import Simulator
 from sims.worlds import generate_world, split_worlds
 

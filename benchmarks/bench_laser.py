@@ -18,7 +18,7 @@ from sims.geometry import box, cylinder, transform
 from sims.laser import Laser
 from sims.physics import Simulator
 from sims.robot import LaserSpec
-from sims.worlds import Item, World
+from sims.world import Item, World
 
 
 def dense_room(seed: int = 0, n_items: int = 45) -> World:

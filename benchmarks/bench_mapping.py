@@ -33,6 +33,7 @@ from sims.laser import Laser  # noqa: E402
 from sims.mapping import CountingMap, ExplorationParams, exploration_poses, explore_world  # noqa: E402
 from sims.physics import Simulator  # noqa: E402
 from sims.robot import RobotSpec  # noqa: E402
+from sims.world import World  # noqa: E402
 
 TARGET_S = 10.0
 SIZE_M = 10.0
@@ -49,7 +50,7 @@ def _office_size(size: float):
         worlds._ROOM_SIZE["office"] = old
 
 
-def ten_by_ten_office(seed: int) -> worlds.World:
+def ten_by_ten_office(seed: int) -> World:
     """A furnished office of exactly 10 x 10 m (office recipe, one partition, ~20 items)."""
     with _office_size(SIZE_M):
         return worlds.generate_world("office", seed)
@@ -63,7 +64,7 @@ def _pin_one_core() -> str:
     return "not pinned (no sched_setaffinity)"
 
 
-def scans_only(world: worlds.World, seed: int) -> tuple[float, float, int]:
+def scans_only(world: World, seed: int) -> tuple[float, float, int]:
     """(scan seconds, integration seconds, poses) on explore_world's own poses."""
     robot = RobotSpec()
     params = ExplorationParams()

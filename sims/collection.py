@@ -1,37 +1,23 @@
-"""Teleport-and-drive collision data collection (paper IV-A, DESIGN.md 6).
-
-Per world: teleport the robot to a random collision-free pose in the reachable free space
-(uniform over the reachable cells, random heading) and drive straight ahead at full speed
-until it bumps into something. The bump is a collision example at the impact point, oriented
-into the obstacle; every second of collision-free driving gives two free examples with the
-robot's heading, its front point and a uniform random point inside the footprint. A drive
-that has not bumped after ``time_cap`` seconds ends there and the robot is teleported again.
-
-Straight-line driving is computed exactly instead of stepped: the robot disc swept along the
-heading first touches the robot-collidable geometry where pymunk's fat segment query
-``space.segment_query_first(start, end, radius, filter)`` says, which gives the impact point
-and normal at once. Timing follows the simulator's speed profile (accelerate at ``max_acc``
-from rest, then cruise at ``max_v``). ``tests/sims/test_collection.py`` checks impact points
-and poses against ``sims.physics.Simulator``.
+"""Collision datasets over world splits: one teleport-and-drive job per world (DESIGN.md 6).
 
 ``collect`` writes a dataset directory (see ``navstack.learning.dataset``): every world's
 explored occupancy map and world.json, the example table, and a manifest. Each world is one
-job seeded by ``SeedSequence(seed).spawn(worlds)[index]``, so the bytes written do not depend
-on the number of worker processes. Workers are ``spawn``-context processes, so a script
-that calls ``collect(..., workers > 1)`` needs the usual ``if __name__ == "__main__":`` guard.
+job, labelled by ``sims.driving.collect_world`` and seeded by
+``SeedSequence(seed).spawn(worlds)[index]``, so the bytes written do not depend on the number
+of worker processes. Workers are ``spawn``-context processes, so a script that calls
+``collect(..., workers > 1)`` needs the usual ``if __name__ == "__main__":`` guard. A finished
+job leaves a part file, so ``resume`` redoes only the worlds an interrupted run did not finish.
+The ``navstack collect`` command line is ``sims.collect_cli``.
 """
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 import hashlib
 import json
-import math
 import os
 import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -40,197 +26,24 @@ import numpy as np
 from navstack.errors import ConfigError, NavstackError
 from navstack.fileio import atomic_write
 from navstack.learning.dataset import (
+    COLUMNS,
     FORMAT,
     MANIFEST,
     MAP_NAME,
     TABLE_CSV,
     TABLE_NPZ,
-    dumps_json,
     npz_bytes,
-    write_table,
+    write_dataset,
 )
 from navstack.mapio import save_map
-from sims.mapping import ExplorationParams
-from sims.physics import COLLISION_QUERY_FILTER, Simulator
-from sims.robot import RobotSpec
-from sims.worlds import World, generate_world, split_worlds
+from sims.driving import CollectionParams, WorldExamples, collect_world
+from sims.mapping import explore_world
+from sims.worlds import generate_world, split_worlds
 
 PARTS_DIR = ".parts"
 WORLD_FILE = "world.json"
-
-
-@dataclass(frozen=True, kw_only=True)
-class CollectionParams:
-    """How examples are collected and how the worlds are mapped."""
-
-    sample_period: float = 1.0  # s of collision-free driving between pairs of free examples
-    time_cap: float = 20.0  # s of driving without a bump before teleporting again
-    start_margin: float = 0.01  # m of clearance around the footprint at teleport poses
-    resolution: float = 0.05  # m per map cell
-    exploration: ExplorationParams = field(default_factory=ExplorationParams)
-    robot: RobotSpec = field(default_factory=RobotSpec)
-
-    def __post_init__(self) -> None:
-        for key in ("sample_period", "time_cap", "resolution"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"collect.{key} must be a positive number, got {v!r}")
-        if not self.start_margin >= 0:
-            raise ConfigError(f"collect.start_margin must be >= 0, got {self.start_margin!r}")
-        if not (self.robot.max_v > 0 and self.robot.max_acc > 0):
-            raise ConfigError("collect: robot max_v and max_acc must be > 0")
-
-    def to_dict(self) -> dict:
-        """JSON-able parameters, as recorded in the manifest."""
-        return dataclasses.asdict(self)
-
-
-# ---------------------------------------------------------------------------- driving
-
-
-def distance_at(t: np.ndarray | float, v: float, a: float) -> np.ndarray | float:
-    """Distance driven after ``t`` s from rest: accelerate at ``a`` to ``v``, then cruise."""
-    t_ramp = v / a
-    t = np.asarray(t, dtype=np.float64)
-    s = np.where(t < t_ramp, 0.5 * a * t * t, 0.5 * v * t_ramp + v * (t - t_ramp))
-    return float(s) if s.ndim == 0 else s
-
-
-def time_at(s: float, v: float, a: float) -> float:
-    """Time from rest to cover ``s`` m under the profile of :func:`distance_at`."""
-    s_ramp = 0.5 * v * v / a
-    if s < s_ramp:
-        return math.sqrt(2.0 * s / a)
-    return v / a + (s - s_ramp) / v
-
-
-@dataclass(frozen=True)
-class Contact:
-    """Where a straight drive first touches a robot-collidable part.
-
-    ``distance`` is how far the centre travelled; ``point`` lies on the robot's shell and
-    ``direction`` is the unit vector from the centre into the obstacle, as in ``BumpEvent``.
-    """
-
-    distance: float
-    point: tuple[float, float]
-    direction: tuple[float, float]
-    part: str
-
-
-class StraightDriver:
-    """Exact straight-line drives in a simulator's space by swept-circle casts."""
-
-    def __init__(self, sim: Simulator) -> None:
-        self.sim = sim
-        self.radius = sim.robot.radius
-        self._part_of = {shape: part.name for shape, part in sim._part_of.items()}
-
-    def cast(self, x: float, y: float, theta: float, max_distance: float) -> Contact | None:
-        """First contact of the robot disc driven from (x, y) along ``theta``, or None."""
-        c, s = math.cos(theta), math.sin(theta)
-        end = (x + c * max_distance, y + s * max_distance)
-        hit = self.sim.space.segment_query_first((x, y), end, self.radius, COLLISION_QUERY_FILTER)
-        if hit is None:
-            return None
-        # hit.point is on the obstacle surface, hit.normal points out of it towards the disc.
-        nx, ny = -hit.normal.x, -hit.normal.y
-        d = hit.alpha * max_distance
-        cx, cy = x + c * d, y + s * d
-        return Contact(
-            distance=float(d),
-            point=(float(cx + self.radius * nx), float(cy + self.radius * ny)),
-            direction=(float(nx), float(ny)),
-            part=self._part_of.get(hit.shape, "?"),
-        )
-
-
-@dataclass
-class WorldExamples:
-    """Examples of one world: (N, 3) poses, (N,) labels, and what it took to get them."""
-
-    poses: np.ndarray
-    labels: np.ndarray
-    drives: int
-    timeouts: int
-    driving_time: float
-
-
-def _start_cells(world: World, params: CollectionParams):
-    from sims.ground_truth import obstacle_cells, reachable_free, world_grid
-
-    info = world_grid(world, params.resolution)
-    reach = reachable_free(world, info, obstacle_cells(world, info, params.robot), params.robot)
-    return info, np.argwhere(reach)
-
-
-def collect_world(
-    world: World,
-    examples: int,
-    rng: np.random.Generator,
-    params: CollectionParams = CollectionParams(),
-) -> WorldExamples:
-    """Teleport and drive in ``world`` until ``examples`` examples are labelled.
-
-    Examples come in drive order: each drive's free pairs (front point, footprint point) at
-    1 s, 2 s, ... then its bump. The last drive is cut to give exactly ``examples``.
-    """
-    robot = params.robot
-    sim = Simulator(world=world, robot=robot)
-    driver = StraightDriver(sim)
-    info, cells = _start_cells(world, params)
-    if examples > 0 and len(cells) == 0:
-        raise NavstackError(f"world {world.name}: no reachable free space to teleport to")
-    v, a, r = robot.max_v, robot.max_acc, robot.radius
-    cap_distance = distance_at(params.time_cap, v, a)
-    res = info.resolution
-    poses: list[tuple[float, float, float]] = []
-    labels: list[int] = []
-    drives = timeouts = 0
-    driving = 0.0
-    while len(labels) < examples:
-        for _attempt in range(1000):
-            row, col = cells[int(rng.integers(len(cells)))]
-            x, y = info.cell_to_world(np.array([row, col], dtype=np.float64))
-            x += float(rng.uniform(-res / 2, res / 2))
-            y += float(rng.uniform(-res / 2, res / 2))
-            theta = float(rng.uniform(-math.pi, math.pi))
-            if not sim.pose_collides(x, y, theta, margin=params.start_margin):
-                break
-        else:
-            raise NavstackError(f"world {world.name}: found no collision-free teleport pose")
-        contact = driver.cast(x, y, theta, cap_distance)
-        t_end = params.time_cap if contact is None else time_at(contact.distance, v, a)
-        drives += 1
-        timeouts += contact is None
-        driving += min(t_end, params.time_cap)
-        c, s = math.cos(theta), math.sin(theta)
-        k = 1
-        while k * params.sample_period < t_end or (
-            contact is None and k * params.sample_period <= params.time_cap
-        ):
-            d = distance_at(k * params.sample_period, v, a)
-            cx, cy = x + c * d, y + s * d
-            poses.append((cx + r * c, cy + r * s, theta))
-            rho = r * math.sqrt(float(rng.uniform()))
-            phi = float(rng.uniform(-math.pi, math.pi))
-            poses.append((cx + rho * math.cos(phi), cy + rho * math.sin(phi), theta))
-            labels += [0, 0]
-            k += 1
-        if contact is not None:
-            px, py = contact.point
-            poses.append((px, py, math.atan2(contact.direction[1], contact.direction[0])))
-            labels.append(1)
-    return WorldExamples(
-        poses=np.asarray(poses[:examples], dtype=np.float64).reshape(-1, 3),
-        labels=np.asarray(labels[:examples], dtype=np.int64),
-        drives=drives,
-        timeouts=timeouts,
-        driving_time=driving,
-    )
-
-
-# ---------------------------------------------------------------------------- jobs
+#: ``generator`` of the manifest: who wrote the dataset.
+GENERATOR = "sims.collection (teleport-and-drive)"
 
 
 def _digest(doc: dict) -> str:
@@ -265,12 +78,10 @@ def _part_path(out: Path, index: int) -> Path:
 
 def _run_job(job: _Job) -> _Result:
     """One world: generate, map, collect; files written atomically, the part file last."""
-    from sims.mapping import explore_world
-
     out = Path(job.out)
     world = generate_world(job.category, job.world_seed)
     wdir = out / world.name
-    atomic_write(wdir / WORLD_FILE, dumps_json(world.to_dict()))
+    world.save(wdir / WORLD_FILE)
     grid = explore_world(
         world,
         seed=job.world_seed,
@@ -430,7 +241,7 @@ def collect(
         desc=f"collect {split}",
         progress=progress,
     )
-    _write_dataset(out, split, seed, examples, params, request, [results[i] for i in range(n_w)])
+    _finish_dataset(out, split, seed, params, request, [results[i] for i in range(n_w)])
     shutil.rmtree(out / PARTS_DIR, ignore_errors=True)
     return out
 
@@ -474,127 +285,48 @@ def _run_all(
         bar.close()
 
 
-def _write_dataset(
+def _finish_dataset(
     out: Path,
     split: str,
     seed: int,
-    examples: int,
     params: CollectionParams,
     request: str,
     results: list[_Result],
 ) -> None:
-    names = [r.name for r in results]
+    """Write the example table and manifest of the finished jobs, in world order."""
     world = np.concatenate(
         [np.full(len(r.examples.labels), i, dtype=np.int64) for i, r in enumerate(results)]
     )
-    poses = np.concatenate([r.examples.poses for r in results])
-    labels = np.concatenate([r.examples.labels for r in results])
-    table = write_table(out, names, world, poses, labels)
-    entries = []
-    for r in results:
-        ex = r.examples
-        pos = int(np.count_nonzero(ex.labels == 1))
-        entries.append(
-            {
-                "name": r.name,
-                "category": r.category,
-                "seed": r.world_seed,
-                "map": f"{r.name}/{MAP_NAME}",
-                "world": f"{r.name}/{WORLD_FILE}",
-                "examples": len(ex.labels),
-                "positives": pos,
-                "negatives": len(ex.labels) - pos,
-                "drives": ex.drives,
-                "timeouts": ex.timeouts,
-                "driving_time_s": round(ex.driving_time, 3),
-            }
-        )
-    positives = int(np.count_nonzero(labels == 1))
-    doc = {
-        "format": FORMAT,
-        "generator": "sims.collection (teleport-and-drive)",
+    worlds = [
+        {
+            "category": r.category,
+            "seed": r.world_seed,
+            "world": f"{r.name}/{WORLD_FILE}",
+            "drives": r.examples.drives,
+            "timeouts": r.examples.timeouts,
+            "driving_time_s": round(r.examples.driving_time, 3),
+        }
+        for r in results
+    ]
+    meta = {
+        "generator": GENERATOR,
         "canonical_table": TABLE_CSV,
         "split": split,
         "seed": int(seed),
         "world_seeds": [r.world_seed for r in results],
-        "examples": int(examples),
-        "positives": positives,
-        "negatives": len(labels) - positives,
         "drives": sum(r.examples.drives for r in results),
         "driving_time_s": round(sum(r.examples.driving_time for r in results), 3),
         "resolution": params.resolution,
-        "columns": ["world", "x", "y", "theta", "label"],
+        "columns": list(COLUMNS),
         "params": params.to_dict(),
         "request_sha256": request,
-        "table": table,
-        "worlds": entries,
     }
-    atomic_write(out / MANIFEST, dumps_json(doc))
-
-
-# ---------------------------------------------------------------------------- CLI
-
-
-def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``navstack collect``; sets ``handler`` to :func:`run_collect`."""
-    parser.add_argument(
-        "--split",
-        default="train",
-        choices=["train", "val", "test", "new"],
-        help="world split to collect in (default train)",
+    write_dataset(
+        out,
+        [r.name for r in results],
+        world,
+        np.concatenate([r.examples.poses for r in results]),
+        np.concatenate([r.examples.labels for r in results]),
+        worlds=worlds,
+        meta=meta,
     )
-    parser.add_argument("--out", required=True, help="dataset directory to write")
-    parser.add_argument(
-        "--examples",
-        type=int,
-        default=200_000,
-        help="total examples, shared evenly by the split's worlds (default 200000)",
-    )
-    parser.add_argument(
-        "--workers",
-        type=int,
-        default=max(os.cpu_count() or 1, 1),
-        help="worker processes (default: all cores); results do not depend on it",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="collection seed (default 0)")
-    parser.add_argument("--resolution", type=float, default=0.05, help="map resolution [m/cell]")
-    parser.add_argument(
-        "--time-cap",
-        type=float,
-        default=20.0,
-        help="seconds of driving without a bump before teleporting (default 20)",
-    )
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument(
-        "--overwrite", action="store_true", help="replace a dataset already in --out"
-    )
-    group.add_argument(
-        "--resume",
-        action="store_true",
-        help="finish an interrupted collection with the same arguments",
-    )
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(handler=run_collect)
-
-
-def run_collect(args: argparse.Namespace) -> int:
-    """``navstack collect``: collect, then print a one-line summary."""
-    params = CollectionParams(resolution=args.resolution, time_cap=args.time_cap)
-    out = collect(
-        args.split,
-        args.out,
-        args.examples,
-        workers=args.workers,
-        seed=args.seed,
-        overwrite=args.overwrite,
-        resume=args.resume,
-        params=params,
-        progress=not args.no_progress,
-    )
-    m = json.loads((out / MANIFEST).read_text())
-    print(
-        f"{out}: {m['examples']} examples ({m['positives']} collision, {m['negatives']} free) "
-        f"in {len(m['worlds'])} {m['split']} worlds from {m['drives']} drives, "
-        f"{m['driving_time_s'] / 3600:.2f} h simulated driving"
-    )
-    return 0

@@ -14,7 +14,7 @@ import scipy.ndimage as ndi
 from navstack.grid import GridInfo, OccupancyGrid
 from sims.geometry import rasterize
 from sims.robot import RobotSpec
-from sims.worlds import World
+from sims.world import World
 
 FREE = 0
 COLLISION = 1

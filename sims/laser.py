@@ -27,10 +27,10 @@ from typing import Literal
 import numpy as np
 import pymunk
 
+from navstack.geometry import Pose, wrap_angle
 from sims.physics import LASER_QUERY_FILTER, LASER_VISIBLE, Simulator
 from sims.robot import LaserSpec
 
-Pose = tuple[float, float, float]
 Method = Literal["numpy", "pymunk"]
 
 _TWO_PI = 2.0 * math.pi
@@ -178,7 +178,7 @@ def cast_numpy(geom: LaserGeometry, pose: Pose, angles: np.ndarray, range_max: f
             ax, ay, bx, by, ex, ey = ax[keep], ay[keep], bx[keep], by[keep], ex[keep], ey[keep]
             ang_a = np.arctan2(ay, ax) - th
             ang_b = np.arctan2(by, bx) - th
-            lo = (ang_b + math.pi) % _TWO_PI - math.pi  # seen from outside, b -> a is CCW
+            lo = wrap_angle(ang_b)  # seen from outside, b -> a is CCW
             span = (ang_a - ang_b) % _TWO_PI
             ei, bi = _index_ranges(lo, span, angle_min, inc, n)
             if len(ei):
@@ -204,7 +204,7 @@ def cast_numpy(geom: LaserGeometry, pose: Pose, angles: np.ndarray, range_max: f
         if keep.any():
             cx, cy, r, d = cx[keep], cy[keep], r[keep], d[keep]
             half = np.arcsin(r / d)
-            lo = (np.arctan2(cy, cx) - th - half + math.pi) % _TWO_PI - math.pi
+            lo = wrap_angle(np.arctan2(cy, cx) - th - half)
             ci, bi = _index_ranges(lo, 2.0 * half, angle_min, inc, n)
             if len(ci):
                 phi = th + angles[bi]

@@ -20,9 +20,10 @@ from dataclasses import dataclass
 import pymunk
 
 from navstack.errors import ConfigError
+from navstack.geometry import Pose, wrap_angle
 from sims.geometry import Part
 from sims.robot import RobotSpec
-from sims.worlds import World
+from sims.world import World
 
 # ShapeFilter category bits. A static shape carries ROBOT_COLLIDABLE and/or LASER_VISIBLE; the
 # robot's own shape carries ROBOT; queries (laser, pose checks) carry QUERY.
@@ -38,8 +39,6 @@ COLLISION_QUERY_FILTER = pymunk.ShapeFilter(categories=QUERY, mask=ROBOT_COLLIDA
 
 _ROBOT_TYPE = 1
 _OBSTACLE_TYPE = 2
-
-Pose = tuple[float, float, float]
 
 _DEFAULT_ROBOT = RobotSpec()
 
@@ -184,8 +183,7 @@ class Simulator:
     def pose(self) -> Pose:
         """Robot pose (x, y, theta) in the world frame, theta wrapped to [-pi, pi)."""
         b = self._body
-        th = (b.angle + math.pi) % (2.0 * math.pi) - math.pi
-        return (float(b.position.x), float(b.position.y), float(th))
+        return (float(b.position.x), float(b.position.y), float(wrap_angle(b.angle)))
 
     @property
     def velocity(self) -> tuple[float, float]:

@@ -14,7 +14,7 @@ from matplotlib.patches import Circle, Polygon
 from navstack.grid import GridInfo, OccupancyGrid
 from sims.ground_truth import COLLISION, FREE
 from sims.robot import RobotSpec
-from sims.worlds import World
+from sims.world import World
 
 VISIBLE_COLOUR = "#404040"
 HIDDEN_COLOUR = "#d62728"

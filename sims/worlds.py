@@ -1,113 +1,28 @@
-"""Procedural furnished rooms: the worlds whose 2D maps show only a slice of each obstacle."""
+"""Procedural furnished rooms: the worlds whose 2D maps show only a slice of each obstacle.
+
+``generate_world(category, seed)`` furnishes a room of one of the ``CATEGORIES`` from a
+recipe: outer walls and a partition with doorways, wall furniture first, then free-standing
+items and the chairs around tables and desks, every item placed without overlap and without
+cutting the robot's free space in two. The same category and seed always give the same world
+(and the same ``world.json`` bytes). Splits fix which seeds make up the train, validation,
+test and new-environment sets; ``fig1_office`` is the named world of the Fig. 1 scenario.
+The world model itself (``World``, ``Item``, the world file) is ``sims.world``.
+"""
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
 from navstack.errors import ScenarioError
-from sims.geometry import Part
+from navstack.grid import GridInfo
+from sims.furniture import CATALOGUE, Built, build
+from sims.geometry import Part, box, convex_overlap, cylinder, rasterize, transform
+from sims.world import Item, World
 
+#: The room categories the generator furnishes; the index of a category seeds its rooms.
 CATEGORIES = ("office", "kitchen", "living_room", "bedroom", "bathroom")
-
-
-@dataclass
-class Item:
-    """One placed piece of furniture: its catalogue type, pose and world-frame parts."""
-
-    type: str
-    pose: tuple[float, float, float]
-    parts: list[Part]
-    params: dict = field(default_factory=dict)
-
-    def to_dict(self) -> dict:
-        return {
-            "type": self.type,
-            "pose": [round(float(v), 6) for v in self.pose],
-            "params": {k: round(float(v), 6) for k, v in sorted(self.params.items())},
-            "parts": [p.to_dict() for p in self.parts],
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Item:
-        return cls(
-            type=str(d["type"]),
-            pose=tuple(float(v) for v in d["pose"]),
-            parts=[Part.from_dict(p) for p in d["parts"]],
-            params={k: float(v) for k, v in d.get("params", {}).items()},
-        )
-
-
-@dataclass
-class World:
-    """A furnished room: walls and furniture items in a ``width`` x ``height`` m area at (0, 0)."""
-
-    name: str
-    category: str
-    seed: int
-    width: float
-    height: float
-    walls: list[Part]
-    items: list[Item]
-    free_point: tuple[float, float]
-
-    def parts(self) -> list[Part]:
-        """Every part of the world: walls first, then each item's parts."""
-        out = list(self.walls)
-        for item in self.items:
-            out.extend(item.parts)
-        return out
-
-    def to_dict(self) -> dict:
-        return {
-            "format": "navstack.world/1",
-            "name": self.name,
-            "category": self.category,
-            "seed": int(self.seed),
-            "width": round(float(self.width), 6),
-            "height": round(float(self.height), 6),
-            "free_point": [round(float(v), 6) for v in self.free_point],
-            "walls": [p.to_dict() for p in self.walls],
-            "items": [i.to_dict() for i in self.items],
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict, *, source: str = "<world>") -> World:
-        try:
-            return cls(
-                name=str(d["name"]),
-                category=str(d["category"]),
-                seed=int(d["seed"]),
-                width=float(d["width"]),
-                height=float(d["height"]),
-                walls=[Part.from_dict(p) for p in d["walls"]],
-                items=[Item.from_dict(i) for i in d["items"]],
-                free_point=tuple(float(v) for v in d["free_point"]),
-            )
-        except KeyError as e:
-            raise ScenarioError(f"{source}: missing key {e.args[0]!r} in world file") from None
-        except (TypeError, ValueError, AttributeError) as e:  # e.g. a list where a dict goes
-            raise ScenarioError(f"{source}: malformed world file ({e})") from None
-
-    def save(self, path: str | Path) -> None:
-        """Write ``world.json``; the same world always gives the same bytes."""
-        from navstack.fileio import atomic_write
-
-        atomic_write(path, json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
-
-    @classmethod
-    def load(cls, path: str | Path) -> World:
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ScenarioError(f"{path}: world file not found") from None
-        except json.JSONDecodeError as e:
-            raise ScenarioError(f"{path}: not valid JSON ({e.msg}, line {e.lineno})") from None
-        return cls.from_dict(d, source=str(path))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -231,13 +146,9 @@ class _Placer:
     """Places furniture without overlap while keeping the robot's free space connected."""
 
     def __init__(self, *, width: float, height: float, walls: list[Part]) -> None:
-        import scipy.ndimage as ndi
-
-        from navstack.grid import GridInfo
-        from sims.geometry import rasterize
+        import scipy.ndimage as ndi  # lazily: `navstack --help` imports this module
 
         self._ndi = ndi
-        self._rasterize = rasterize
         self.info = GridInfo(
             PLACEMENT_RESOLUTION,
             int(np.ceil(width / PLACEMENT_RESOLUTION)),
@@ -264,8 +175,6 @@ class _Placer:
         self, type_name: str, built, pose: tuple[float, float, float], *, gap: float = 0.03
     ) -> bool:
         """Place ``built`` at ``pose`` if it overlaps nothing and cuts off no free space."""
-        from sims.geometry import box, convex_overlap, transform
-
         x, y, th = pose
         fp = transform(
             box("fp", 0, 0, built.width + 2 * gap, built.depth + 2 * gap, 0, 1), x, y, th
@@ -276,7 +185,7 @@ class _Placer:
         if any(convex_overlap(fp, other) for other in self.footprints):
             return False
         parts = [transform(p, x, y, th) for p in built.parts]
-        coll = self.collidable | self._rasterize(
+        coll = self.collidable | rasterize(
             [p for p in parts if p.robot_collidable(0.0, 1.1)], self.info
         )
         if self._largest_cfree(coll)[1] != 1:
@@ -298,8 +207,6 @@ def _wall_pose(seg: _Segment, t: float, depth: float) -> tuple[float, float, flo
 
 def _outer_walls(W: float, H: float) -> tuple[list[Part], list[_Segment]]:
     """The four outer walls of a W x H room and their inner faces (south, north, west, east)."""
-    from sims.geometry import box
-
     t, z = WALL_THICKNESS, WALL_HEIGHT
     walls = [
         box("wall_south", W / 2, t / 2, W, t, 0, z),
@@ -320,8 +227,6 @@ def _room_shell(
     category: str, rng: np.random.Generator
 ) -> tuple[float, float, list[Part], list[_Segment]]:
     """Outer walls and one partition wall with doorways; returns wall faces for furniture."""
-    from sims.geometry import box
-
     (wl, wh), (hl, hh) = _ROOM_SIZE[category]
     W = round(float(rng.uniform(wl, wh)), 2)
     H = round(float(rng.uniform(hl, hh)), 2)
@@ -376,8 +281,6 @@ def _place_chairs_around(
     placer: _Placer, table_item: Item, built_table, rng: np.random.Generator, n: int
 ) -> None:
     """Chairs facing a table from its long sides, just clear of its top."""
-    from sims.furniture import build
-
     x, y, th = table_item.pose
     w, d = built_table.width, built_table.depth
     c, s = np.cos(th), np.sin(th)
@@ -402,8 +305,6 @@ def _place_chairs_around(
 
 
 def _place_office_chair(placer: _Placer, desk_item: Item, built_desk, rng) -> None:
-    from sims.furniture import build
-
     x, y, th = desk_item.pose
     ch = build("office_chair", rng)
     dist = built_desk.depth / 2 + ch.depth / 2 + float(rng.uniform(0.05, 0.2))
@@ -414,8 +315,6 @@ def _place_office_chair(placer: _Placer, desk_item: Item, built_desk, rng) -> No
 
 def generate_world(category: str, seed: int) -> World:
     """A furnished room of ``category``; the same category and seed give the same world."""
-    from sims.furniture import CATALOGUE, build
-
     if category == "fig1_office":
         return fig1_office()
     if category not in CATEGORIES:
@@ -492,9 +391,6 @@ def _free_point(placer: _Placer) -> tuple[float, float]:
 
 def fig1_office() -> World:
     """The Fig. 1 office: a row of four-legged tables between a start (west) and goal (east)."""
-    from sims.furniture import Built, build
-    from sims.geometry import box, cylinder
-
     rng = np.random.default_rng(np.random.SeedSequence([1, 0xF161]))
     W, H = 9.0, 9.0
     walls, faces = _outer_walls(W, H)

@@ -14,6 +14,10 @@ A row is a map pose ``(x, y, theta)`` in metres/radians in the world's map frame
 The CSV is canonical because people read, edit and append to it (a robot's own bumps); the
 npz mirrors it value for value, so which one was read never changes a result.
 
+``write_dataset`` is the one writer of the table and the manifest: ``CollisionDataset.save``
+uses it, and so does the simulator's collection (``sims.collection``), which writes the maps
+itself as it explores each world.
+
 This module is robot-side: it never imports ``sims``.
 """
 
@@ -136,6 +140,55 @@ def write_table(
     atomic_write(directory / TABLE_CSV, text)
     atomic_write(directory / TABLE_NPZ, npz)
     return {"csv": TABLE_CSV, "npz": TABLE_NPZ, "rows": len(world), "csv_sha256": digest}
+
+
+def write_dataset(
+    directory: str | os.PathLike[str],
+    names: Sequence[str],
+    world: np.ndarray,
+    poses: np.ndarray,
+    labels: np.ndarray,
+    *,
+    worlds: Sequence[Mapping] | None = None,
+    meta: Mapping | None = None,
+) -> dict:
+    """Write the example table and manifest.json of a dataset whose maps are in place.
+
+    ``names`` are the worlds, in the order (N,) ``world`` indexes them; each one's map is
+    ``<name>/occupancy.yaml`` under ``directory``. The manifest lists every world with its
+    map and example counts, plus any JSON-able keys of its entry in ``worlds`` (one mapping
+    per name, in order); ``meta`` adds provenance keys at the top level. Keys the format
+    defines (``format``, ``worlds``, ``table``, counts) always win. Returns the manifest.
+    """
+    directory = Path(directory)
+    if worlds is not None and len(worlds) != len(names):
+        raise ValueError(f"{len(worlds)} world entries for {len(names)} world names")
+    table = write_table(directory, names, world, poses, labels)
+    world = np.asarray(world, dtype=np.int64).reshape(-1)
+    labels = np.asarray(labels, dtype=np.int64).reshape(-1)
+    entries = []
+    for i, name in enumerate(names):
+        mine = labels[world == i]
+        entry = dict(worlds[i]) if worlds is not None else {}
+        entry.update(
+            name=name,
+            map=f"{name}/{MAP_NAME}",
+            examples=len(mine),
+            positives=int(np.count_nonzero(mine == COLLISION_LABEL)),
+            negatives=int(np.count_nonzero(mine == FREE_LABEL)),
+        )
+        entries.append(entry)
+    doc = dict(meta or {})
+    doc.update(
+        format=FORMAT,
+        worlds=entries,
+        table=table,
+        examples=len(labels),
+        positives=int(np.count_nonzero(labels == COLLISION_LABEL)),
+        negatives=int(np.count_nonzero(labels == FREE_LABEL)),
+    )
+    atomic_write(directory / MANIFEST, dumps_json(doc))
+    return doc
 
 
 # ---------------------------------------------------------------------------------- reading
@@ -544,30 +597,9 @@ class CollisionDataset:
         for name in self.maps:
             check_world_name(name)
         root.mkdir(parents=True, exist_ok=True)
-        worlds = []
-        for i, (name, grid) in enumerate(self.maps.items()):
+        for name, grid in self.maps.items():
             save_map(grid, root / name / MAP_NAME)
-            mine = self.labels[self.world == i]
-            worlds.append(
-                {
-                    "name": name,
-                    "map": f"{name}/{MAP_NAME}",
-                    "examples": len(mine),
-                    "positives": int(np.count_nonzero(mine == COLLISION_LABEL)),
-                    "negatives": int(np.count_nonzero(mine == FREE_LABEL)),
-                }
-            )
-        table = write_table(root, self.names, self.world, self.poses, self.labels)
-        doc = dict(meta or {})
-        doc.update(
-            format=FORMAT,
-            worlds=worlds,
-            table=table,
-            examples=len(self),
-            positives=self.positives,
-            negatives=self.negatives,
-        )
-        atomic_write(root / MANIFEST, dumps_json(doc))
+        write_dataset(root, self.names, self.world, self.poses, self.labels, meta=meta)
         return root
 
 

@@ -23,7 +23,7 @@ from sims.ground_truth import (
     world_grid,
 )
 from sims.robot import RobotSpec
-from sims.worlds import Item, World
+from sims.world import Item, World
 
 ROBOT = RobotSpec()
 T = 0.1  # wall thickness; walls stand inside [0, W] x [0, H] like the generator's

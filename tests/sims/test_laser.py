@@ -12,7 +12,7 @@ from sims.geometry import box, cylinder
 from sims.laser import Laser, Scan, beam_angles, cast_numpy, cast_pymunk
 from sims.physics import Simulator
 from sims.robot import LaserSpec, RobotSpec
-from sims.worlds import World
+from sims.world import World
 
 R = RobotSpec().radius
 EXACT = LaserSpec(noise_std=0.0)

@@ -15,7 +15,8 @@ from sims.mapping import CountingMap, ExplorationParams, exploration_poses, expl
 from sims.physics import Simulator
 from sims.render import missed_cells
 from sims.robot import RobotSpec
-from sims.worlds import Item, World, generate_world
+from sims.world import Item, World
+from sims.worlds import generate_world
 
 ROBOT = RobotSpec()
 T = 0.1

@@ -17,7 +17,7 @@ from sims.physics import (
     Simulator,
 )
 from sims.robot import RobotSpec
-from sims.worlds import Item, World
+from sims.world import Item, World
 
 W, H = 6.0, 4.0
 R = RobotSpec().radius

@@ -15,12 +15,12 @@ from sims.ground_truth import obstacle_cells, reachable_free, world_grid
 from sims.laser import Laser
 from sims.physics import Simulator
 from sims.robot import LaserSpec, RobotSpec
+from sims.world import World
 from sims.worlds import (
     CATEGORIES,
     SPLIT_COUNTS,
     SPLIT_SEED_START,
     WALL_THICKNESS,
-    World,
     fig1_office,
     generate_world,
     split_worlds,
@@ -82,21 +82,6 @@ def test_different_seeds_give_different_worlds() -> None:
     dicts = [json.dumps(generate_world("bathroom", s).to_dict()["items"]) for s in range(4)]
     assert len(set(dicts)) == 4
     assert generate_world("kitchen", 0).to_dict() != generate_world("bedroom", 0).to_dict()
-
-
-def test_world_survives_a_save_load_round_trip(tmp_path: Path) -> None:
-    w = generate_world("living_room", 2)
-    w.save(tmp_path / "world.json")
-    loaded = World.load(tmp_path / "world.json")
-    # The file keeps 6 decimals: the loaded world is the saved one to 1e-6 m, and from then
-    # on a fixed point of save/load.
-    assert loaded.to_dict() == w.to_dict()
-    loaded.save(tmp_path / "again.json")
-    assert World.load(tmp_path / "again.json") == loaded
-    assert (tmp_path / "again.json").read_bytes() == (tmp_path / "world.json").read_bytes()
-    for a, b in zip(w.parts(), loaded.parts(), strict=True):
-        assert a.name == b.name and a.kind == b.kind and a.transparent == b.transparent
-        assert np.allclose(a.points, b.points, atol=1e-6)
 
 
 def test_unknown_category_is_a_scenario_error_listing_the_known_ones() -> None:
@@ -234,39 +219,3 @@ def test_fig1_office_has_a_row_of_tables_whose_tops_block_the_straight_line_unse
 
 def test_fig1_office_is_the_same_every_time() -> None:
     assert fig1_office().to_dict() == generate_world("fig1_office", 0).to_dict()
-
-
-# -- malformed files --------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize(
-    ("text", "what"),
-    [
-        ("{not json", "not valid JSON"),
-        (json.dumps({"name": "x"}), "missing key"),
-        ("[1, 2]", "malformed"),
-        ("WIDTH", "malformed"),
-        ("PARAMS", "malformed"),
-    ],
-)
-def test_malformed_world_file_is_a_scenario_error_naming_the_file(
-    tmp_path: Path, text: str, what: str
-) -> None:
-    d = generate_world("bathroom", 0).to_dict()
-    if text == "WIDTH":
-        d["width"] = "wide"
-        text = json.dumps(d)
-    elif text == "PARAMS":
-        d["items"][0]["params"] = [1.0]
-        text = json.dumps(d)
-    path = tmp_path / "broken" / "world.json"
-    path.parent.mkdir()
-    path.write_text(text)
-    with pytest.raises(ScenarioError, match=what) as err:
-        World.load(path)
-    assert str(path) in str(err.value)
-
-
-def test_missing_world_file_is_a_scenario_error_naming_the_file(tmp_path: Path) -> None:
-    with pytest.raises(ScenarioError, match="world.json: world file not found"):
-        World.load(tmp_path / "world.json")

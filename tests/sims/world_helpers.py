@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from sims.geometry import Part, box, cylinder, transform
-from sims.worlds import Item
+from sims.world import Item
 
 
 def room_walls(width: float, height: float) -> list[Part]:

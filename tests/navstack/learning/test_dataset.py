@@ -12,7 +12,7 @@ import pytest
 from navstack.errors import MapFormatError, NavstackError
 from navstack.experience import CollisionExample
 from navstack.grid import GridInfo, OccupancyGrid
-from navstack.learning.dataset import CollisionDataset, write_table
+from navstack.learning.dataset import FORMAT, CollisionDataset, write_dataset, write_table
 from navstack.learning.patches import extract_patches
 
 
@@ -79,6 +79,34 @@ def test_the_same_table_is_written_as_the_same_bytes(tmp_path):
         write_table(tmp_path / d, ds.names, ds.world, ds.poses, ds.labels)
     for f in ("examples.csv", "examples.npz"):
         assert (tmp_path / "x" / f).read_bytes() == (tmp_path / "y" / f).read_bytes()
+
+
+def test_write_dataset_counts_each_world_and_keeps_its_extra_keys(tmp_path):
+    ds = _dataset()
+    doc = write_dataset(
+        tmp_path,
+        ds.names,
+        ds.world,
+        ds.poses,
+        ds.labels,
+        worlds=[{"seed": 1}, {"seed": 2, "examples": -1}],
+        meta={"split": "val", "format": "mine"},
+    )
+    assert doc == _manifest(tmp_path)
+    assert (doc["format"], doc["split"], doc["examples"]) == (FORMAT, "val", len(ds))
+    for i, (w, seed) in enumerate(zip(doc["worlds"], (1, 2), strict=True)):
+        mine = ds.labels[ds.world == i]
+        assert (w["name"], w["seed"]) == (ds.names[i], seed)
+        assert w["map"] == f"{w['name']}/occupancy.yaml"
+        assert (w["examples"], w["positives"]) == (len(mine), int(mine.sum()))
+
+
+def test_a_saved_dataset_has_the_manifest_write_dataset_gives(tmp_path):
+    ds = _dataset()
+    ds.save(tmp_path / "saved", meta={"note": "x"})
+    write_dataset(tmp_path / "written", ds.names, ds.world, ds.poses, ds.labels, meta={"note": "x"})
+    for f in ("manifest.json", "examples.csv", "examples.npz"):
+        assert (tmp_path / "saved" / f).read_bytes() == (tmp_path / "written" / f).read_bytes()
 
 
 def test_a_missing_manifest_is_an_error_naming_the_file(tmp_path):

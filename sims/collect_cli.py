@@ -1,0 +1,77 @@
+"""The ``navstack collect`` command: its arguments and its handler around ``sims.collection``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+from navstack.learning.dataset import MANIFEST
+from sims.collection import collect
+from sims.driving import CollectionParams
+from sims.worlds import SPLIT_COUNTS
+
+
+def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``navstack collect``; sets ``handler`` to :func:`run_collect`."""
+    parser.add_argument(
+        "--split",
+        default="train",
+        choices=list(SPLIT_COUNTS),
+        help="world split to collect in (default train)",
+    )
+    parser.add_argument("--out", required=True, help="dataset directory to write")
+    parser.add_argument(
+        "--examples",
+        type=int,
+        default=200_000,
+        help="total examples, shared evenly by the split's worlds (default 200000)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=max(os.cpu_count() or 1, 1),
+        help="worker processes (default: all cores); results do not depend on it",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="collection seed (default 0)")
+    parser.add_argument("--resolution", type=float, default=0.05, help="map resolution [m/cell]")
+    parser.add_argument(
+        "--time-cap",
+        type=float,
+        default=20.0,
+        help="seconds of driving without a bump before teleporting (default 20)",
+    )
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "--overwrite", action="store_true", help="replace a dataset already in --out"
+    )
+    group.add_argument(
+        "--resume",
+        action="store_true",
+        help="finish an interrupted collection with the same arguments",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=run_collect)
+
+
+def run_collect(args: argparse.Namespace) -> int:
+    """``navstack collect``: collect, then print a one-line summary."""
+    params = CollectionParams(resolution=args.resolution, time_cap=args.time_cap)
+    out = collect(
+        args.split,
+        args.out,
+        args.examples,
+        workers=args.workers,
+        seed=args.seed,
+        overwrite=args.overwrite,
+        resume=args.resume,
+        params=params,
+        progress=not args.no_progress,
+    )
+    m = json.loads((out / MANIFEST).read_text())
+    print(
+        f"{out}: {m['examples']} examples ({m['positives']} collision, {m['negatives']} free) "
+        f"in {len(m['worlds'])} {m['split']} worlds from {m['drives']} drives, "
+        f"{m['driving_time_s'] / 3600:.2f} h simulated driving"
+    )
+    return 0
