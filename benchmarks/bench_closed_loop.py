@@ -34,7 +34,7 @@ import navstack.navigator as navigator_mod  # noqa: E402
 from navstack.config import StackConfig, load_config  # noqa: E402
 from navstack.costmap import LayeredCostmap  # noqa: E402
 from navstack.navigator import Navigator  # noqa: E402
-from navstack.planning.astar import AStarPlanner  # noqa: E402
+from navstack.planning.dijkstra import DijkstraPlanner  # noqa: E402
 from navstack.planning.dwa import DwaController  # noqa: E402
 from navstack.planning.smoother import VelocitySmoother  # noqa: E402
 from sims.laser import Laser  # noqa: E402
@@ -79,7 +79,7 @@ def instrument() -> None:
     Laser.scan = _timed("laser", Laser.scan)
     Navigator.step = _timed("navigator", Navigator.step)
     LayeredCostmap.update = _timed("costmap", LayeredCostmap.update)
-    AStarPlanner.plan = _timed("planner", AStarPlanner.plan)
+    DijkstraPlanner.plan = _timed("planner", DijkstraPlanner.plan)
     navigator_mod.path_blocked = _timed("path_blocked", navigator_mod.path_blocked)
     DwaController.compute = _timed("controller", DwaController.compute)
     VelocitySmoother.smooth = _timed("smoother", VelocitySmoother.smooth)

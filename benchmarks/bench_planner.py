@@ -1,12 +1,12 @@
 """Global planner speed on the 384 x 384 aws_bookstore map, between far free corners.
 
-Prints the median wall time of ``AStarPlanner.plan`` (raw and smoothed) and, measured in the
+Prints the median wall time of ``DijkstraPlanner.plan`` (raw and smoothed) and, measured in the
 same run on the same grid, of baselines: a plain ``scipy.sparse.csgraph.dijkstra`` whose graph
 is built from scratch with ``coo_matrix`` on every call, the same csgraph search in A* form
 (octile potential, growing limit), and one run of a pure-Python heapq A*. All find the same
 optimal cost, which the script checks. Target: <= 100 ms per plan on one core.
 
-    python benchmarks/bench_astar.py [--repeats N]
+    python benchmarks/bench_planner.py [--repeats N]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from scipy import ndimage, sparse  # noqa: E402
 from scipy.sparse import csgraph  # noqa: E402
 
 from navstack.grid import GridInfo  # noqa: E402
-from navstack.planning.astar import AStarParams, AStarPlanner  # noqa: E402
+from navstack.planning.dijkstra import DijkstraPlanner, PlannerParams  # noqa: E402
 
 MAP = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "aws_bookstore" / "map.yaml"
 if not MAP.exists():
@@ -196,8 +196,8 @@ def bench_pair(
     costs: np.ndarray, info: GridInfo, s: tuple[int, int], g: tuple[int, int], repeats: int
 ) -> None:
     """Time every method on one start/goal pair and print the table (ratios vs baseline)."""
-    raw = AStarPlanner(params=AStarParams(smooth_path=False))
-    smooth = AStarPlanner()
+    raw = DijkstraPlanner(params=PlannerParams(smooth_path=False))
+    smooth = DijkstraPlanner()
     sxy, gxy = info.cell_to_world(np.array([s, g]))
     raw.plan((costs, info), sxy, gxy)  # warm the topology cache
     res = smooth.plan((costs, info), sxy, gxy)
@@ -210,13 +210,13 @@ def bench_pair(
         print(f"\n{s} -> {g}: path {length:.2f} m, cost {res.cost:.2f}, expanded {res.expanded}")
         rows.append(
             (
-                "AStarPlanner.plan (raw)",
+                "DijkstraPlanner.plan (raw)",
                 median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats),
             )
         )
         rows.append(
             (
-                "AStarPlanner.plan (smoothed)",
+                "DijkstraPlanner.plan (smoothed)",
                 median_ms(lambda: smooth.plan((costs, info), sxy, gxy), repeats),
             )
         )
@@ -224,7 +224,7 @@ def bench_pair(
         assert res.reason == "no_path" and math.isinf(ref), (res.reason, ref)
         print(f"\n{s} -> {g}: unreachable goal, reason {res.reason!r}")
         rows.append(
-            ("AStarPlanner.plan", median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats))
+            ("DijkstraPlanner.plan", median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats))
         )
     t_base = median_ms(lambda: baseline_dijkstra(costs, s, g), repeats)
     rows.append(("baseline csgraph coo+dijkstra", t_base))

@@ -2,8 +2,9 @@
 #
 # Nav2 style: the costmap names its layers in order; each entry has a unique `name`, a
 # registered `type` (entry-point group `navstack.layers`) and that layer's parameters.
-# Optional per layer: `enabled` (true) and `combination` (max | overwrite | max_skip_unknown;
-# the layer's own default when left out). Keys left out take their defaults; an unknown key is
+# Optional per layer: `enabled` (true) and `combination` (max | max_skip_unknown | overwrite |
+# true_overwrite, as Nav2's CostmapLayer; the layer's own default when left out: true_overwrite
+# for static, max for the others). Keys left out take their defaults; an unknown key is
 # an error that suggests the nearest valid one. Units: metres, seconds, radians.
 
 costmap:
@@ -20,7 +21,7 @@ costmap:
       inflate_unknown: false
       inflate_around_unknown: false
 
-planner:                     # navstack.planning.astar.AStarParams (8-connected A*)
+planner:                     # navstack.planning.dijkstra.PlannerParams (8-connected Dijkstra)
   tolerance: 0.25            # goal tolerance
   allow_unknown: true
 
@@ -38,5 +39,3 @@ smoother:                    # navstack.planning.smoother.SmootherParams, [v, om
 behavior:                    # navstack.behavior.BehaviorParams
   backup_distance: 0.3
   max_recoveries: 6
-
-bumper_persist_across_runs: false

@@ -1,8 +1,9 @@
 # navstack stack config: the baseline plus a bumper layer that remembers every collision.
 #
 # Each bump marks its impact point LETHAL (a disc of `radius`) in the bumper layer. The marks
-# survive recovery clearing; with `bumper_persist_across_runs` they are also saved next to the
-# map and reloaded on the next run, so the robot avoids what it hit before.
+# survive recovery clearing, and they are the robot's memory: a scenario carries them to the
+# next run (its `memory: {across_runs: true}`, the default) and writes them to OUT/memory.npz,
+# so the robot avoids what it hit before, also after a restart (`navstack run --memory`).
 # Layout and keys as in configs/baseline.yaml.
 
 costmap:
@@ -39,5 +40,3 @@ smoother:
 behavior:
   backup_distance: 0.3
   max_recoveries: 6
-
-bumper_persist_across_runs: true

@@ -45,5 +45,3 @@ smoother:
 behavior:
   backup_distance: 0.3
   max_recoveries: 6
-
-bumper_persist_across_runs: false

@@ -31,7 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from navstack.config import load_config
-from navstack.layers.learned import BUNDLED_MODEL
+from navstack.experience import ExperienceStore
+from navstack.layers.learned import BUNDLED_MODEL, LearnedLayer
 from navstack.learning.checkpoint import load_checkpoint
 from navstack.learning.segmentation import segment_map
 from sims.evaluation import score_map
@@ -59,12 +60,13 @@ def with_online(config, online: bool, model_dir: str):
             p = dataclasses.replace(p, params=params)
         plugins.append(p)
     costmap = dataclasses.replace(config.costmap, plugins=tuple(plugins))
-    return dataclasses.replace(config, costmap=costmap, bumper_persist_across_runs=False)
+    return dataclasses.replace(config, costmap=costmap)
 
 
 def series(world, grid, gt, config, pairs, *, label: str) -> list[dict]:
     robot = RobotSpec()
-    state = None
+    experience = ExperienceStore()
+    memory = None
     rows = []
     for i, (start, goal) in enumerate(pairs):
         rec, nav = run_once(
@@ -77,13 +79,14 @@ def series(world, grid, gt, config, pairs, *, label: str) -> list[dict]:
             seed=1000 + i,
             run=i,
             time_limit=90.0,
-            learned_state=state,
+            memory=memory,
+            experience=experience,
         )
-        layer = nav.learned_layers[0]
-        if layer.learner is not None:
-            layer.poll_model()
-            state = {"model": layer.model, "experience": layer.experience}
+        layer = next(la for la in nav.costmap.layers if isinstance(la, LearnedLayer))
+        # What carries over is what the network learned, not the bumper layer's marks.
+        memory = nav.snapshot().only([layer.name])
         metrics = world_ap(layer.model, grid, gt)
+        nav.close()
         rows.append({"run": i, "collisions": rec.collisions, "outcome": rec.outcome, **metrics})
         print(
             f"{label:>7} run {i:2d}: {rec.collisions:2d} collisions ({rec.outcome:9s}) "

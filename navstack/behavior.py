@@ -19,12 +19,13 @@ their servers, so the tree's logic is testable without planners and the planners
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
 
 import py_trees
 from py_trees.common import Status
+
+from navstack.errors import FieldError
 
 
 @dataclass(frozen=True)
@@ -44,8 +45,6 @@ class BehaviorParams:
     progress_timeout: float = 10.0
 
     def __post_init__(self) -> None:
-        from navstack.errors import ConfigError
-
         for key in (
             "backup_distance",
             "backup_speed",
@@ -55,10 +54,10 @@ class BehaviorParams:
             "progress_timeout",
         ):
             if not getattr(self, key) > 0:
-                raise ConfigError(f"behavior.{key} must be > 0, got {getattr(self, key)!r}")
+                raise FieldError(key, f"must be > 0, got {getattr(self, key)!r}")
         for key in ("wait_duration", "max_recoveries", "max_collisions"):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"behavior.{key} must be >= 0, got {getattr(self, key)!r}")
+            if not getattr(self, key) >= 0:
+                raise FieldError(key, f"must be >= 0, got {getattr(self, key)!r}")
 
 
 class NavContext(Protocol):
@@ -259,8 +258,3 @@ def build_tree(ctx: NavContext) -> py_trees.behaviour.Behaviour:
 def render_tree(root: py_trees.behaviour.Behaviour) -> str:
     """The tree as indented text, as ``navstack tree`` prints it."""
     return py_trees.display.ascii_tree(root)
-
-
-def angle_diff(a: float, b: float) -> float:
-    """Signed smallest difference ``a - b`` in [-pi, pi)."""
-    return (a - b + math.pi) % (2 * math.pi) - math.pi

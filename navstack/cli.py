@@ -68,10 +68,15 @@ def _add_world(sub) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from navstack.config import load_config
     from sims.scenario import format_table, load_scenario, run_scenario
 
     spec, base = load_scenario(args.scenario)
+    if args.memory:
+        memory = dataclasses.replace(spec.memory, load=str(Path(args.memory).resolve()))
+        spec = dataclasses.replace(spec, memory=memory)
     config = load_config(args.config) if args.config else None
     out = Path(args.out) if args.out else Path("out") / spec.name
     result = run_scenario(
@@ -85,7 +90,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
     )
     print(format_table(result.records, result.summary))
-    print(f"wrote {out}/runs.jsonl, summary.json, timings.json and run_*.png")
+    memory = ", memory.npz" if spec.memory.across_runs else ""
+    print(f"wrote {out}/runs.jsonl, summary.json, timings.json{memory} and run_*.png")
     return 0
 
 
@@ -102,6 +108,10 @@ def _add_run(sub) -> None:
     p.add_argument("--runs", type=positive_int, help="number of runs (default: the scenario's)")
     p.add_argument("--seed", type=int, help="scenario seed (default: the scenario's)")
     p.add_argument("--out", help="output directory (default: out/<scenario name>)")
+    p.add_argument(
+        "--memory",
+        help="start from the robot's memory saved by an earlier run (OUT/memory.npz)",
+    )
     p.add_argument("--animate", action="store_true", help="also write a GIF per run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_run)
@@ -120,7 +130,7 @@ def _add_tree(sub) -> None:
 
 
 def _add_collect(sub) -> None:
-    from sims.collection import add_collect_arguments
+    from sims.collect_cli import add_collect_arguments
 
     p = sub.add_parser(
         "collect",

@@ -1,10 +1,12 @@
-"""Layered costmap in costmap_2d semantics: uint8 costs, layers, bounds, and the layer registry.
+"""Layered costmap in costmap_2d semantics: uint8 costs, the layer contract, bounds, registry.
 
 A :class:`LayeredCostmap` owns the master :class:`Costmap` and an ordered list of
 :class:`Layer` plugins. Each :meth:`LayeredCostmap.update` asks every layer which world area it
 changed (``update_bounds``), clears the cell window of their union to ``FREE_SPACE`` and lets the
 layers write into it in order (``update_costs``), so only what changed is recomputed. Layer types
-are found by name through the ``navstack.layers`` entry-point group.
+are found by name through the ``navstack.layers`` entry-point group. The hooks through which a
+layer receives the map, scans, bumps, the robot's motion and experience, and keeps its memory,
+are documented on :class:`Layer` (and in docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -14,30 +16,43 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, is_dataclass
 from importlib.metadata import EntryPoint, entry_points
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
 from navstack.errors import ConfigError
-from navstack.grid import GridInfo, OccupancyGrid
+from navstack.geometry import Pose
+from navstack.grid import GridInfo, OccupancyGrid, sample_grid
+from navstack.schema import from_dict
+
+if TYPE_CHECKING:
+    from navstack.experience import CollisionExample
+    from navstack.observations import Bump, LaserObservation
 
 #: Cost values of costmap_2d (they fit uint8; cost arrays are uint8).
 FREE_SPACE = 0
 INSCRIBED_INFLATED_OBSTACLE = 253
 LETHAL_OBSTACLE = 254
 NO_INFORMATION = 255
+#: Highest cost that is not an obstacle; travel and obstacle costs are normalised by it.
+MAX_NON_OBSTACLE = 252
 
 #: Entry-point group that layer plugins register under.
 LAYER_ENTRY_POINT_GROUP = "navstack.layers"
 
-#: How a layer's own costs combine into the master (Nav2 combination methods):
-#: ``max``: max, the layer's NO_INFORMATION cells are skipped, master NO_INFORMATION is replaced;
-#: ``max_skip_unknown``: as ``max`` but master NO_INFORMATION cells are kept;
-#: ``overwrite``: the layer's known cells replace the master's.
-Combination = Literal["max", "overwrite", "max_skip_unknown"]
-COMBINATIONS: tuple[str, ...] = ("max", "overwrite", "max_skip_unknown")
-
-Pose = tuple[float, float, float]
+#: How a layer's own costs combine into the master (costmap_2d ``CostmapLayer`` methods), per
+#: cell of the updated window. A layer cell at NO_INFORMATION is "no opinion":
+#:
+#: ``max``: skipped; otherwise the master takes the larger cost, and a master cell at
+#:   NO_INFORMATION takes the layer's (``updateWithMax``);
+#: ``max_skip_unknown``: as ``max``, but master NO_INFORMATION cells stay unknown
+#:   (``updateWithMaxWithoutUnknownOverwrite``);
+#: ``overwrite``: skipped; otherwise the layer's cost replaces the master's
+#:   (``updateWithOverwrite``);
+#: ``true_overwrite``: every cell of the layer replaces the master's, NO_INFORMATION included
+#:   (``updateWithTrueOverwrite``): the static layer's default, whose unknown is information.
+Combination = Literal["max", "max_skip_unknown", "overwrite", "true_overwrite"]
+COMBINATIONS: tuple[str, ...] = ("max", "max_skip_unknown", "overwrite", "true_overwrite")
 
 _EPS = 1e-6
 
@@ -217,11 +232,7 @@ class Costmap:
 
     def cost_at(self, xy: np.ndarray) -> np.ndarray:
         """(N, 2) world points -> (N,) uint8 costs; NO_INFORMATION off the grid."""
-        rc = self.world_to_cell(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
-        ok = self.in_bounds(rc)
-        out = np.full(len(rc), NO_INFORMATION, dtype=np.uint8)
-        out[ok] = self.costs[rc[ok, 0], rc[ok, 1]]
-        return out
+        return sample_grid(self.costs, self.info, np.asarray(xy).reshape(-1, 2), NO_INFORMATION)
 
     def window(self, bounds: Bounds) -> CellWindow:
         """Cell window of ``bounds`` on this grid (see :func:`bounds_to_window`)."""
@@ -231,13 +242,39 @@ class Costmap:
         return Costmap(self.info, self.costs.copy())
 
 
-def combine(method: str, master: np.ndarray, layer: np.ndarray) -> None:
-    """Combine a layer's uint8 window into the master's same-shape window, in place.
+def as_costs(costmap: Any) -> tuple[np.ndarray, GridInfo]:
+    """(costs uint8 [row, col], info) of a costmap (``.costs`` and ``.info``) or a
+    ``(costs, info)`` tuple: what the planners accept."""
+    if isinstance(costmap, tuple):
+        if len(costmap) != 2:
+            raise TypeError("costmap tuple must be (costs, info)")
+        costs, info = costmap
+        if isinstance(costs, GridInfo):
+            costs, info = info, costs
+    else:
+        costs, info = costmap.costs, costmap.info
+    costs = np.asarray(costs)
+    if costs.shape != info.shape:
+        raise ValueError(f"costs shape {costs.shape} != grid shape {info.shape}")
+    if costs.dtype != np.uint8:
+        costs = costs.astype(np.uint8)
+    return costs, info
 
-    Follows Nav2: the layer's NO_INFORMATION cells carry no opinion and are skipped by every
-    method; ``max`` replaces master NO_INFORMATION (costmap_2d ``updateWithMax``),
-    ``max_skip_unknown`` keeps it, ``overwrite`` copies the layer's known cells.
-    """
+
+def blocked_mask(costs: np.ndarray, *, allow_unknown: bool = True) -> np.ndarray:
+    """(rows, cols) bool: cells the robot centre may not occupy (inscribed, lethal, unknown?)."""
+    blocked = (costs == INSCRIBED_INFLATED_OBSTACLE) | (costs == LETHAL_OBSTACLE)
+    if not allow_unknown:
+        blocked |= costs == NO_INFORMATION
+    return blocked
+
+
+def combine(method: str, master: np.ndarray, layer: np.ndarray) -> None:
+    """Combine a layer's uint8 window into the master's same-shape window, in place, by one of
+    :data:`COMBINATIONS` (see there for what each means)."""
+    if method == "true_overwrite":
+        master[...] = layer
+        return
     known = layer != NO_INFORMATION
     if method == "overwrite":
         take = known
@@ -259,8 +296,31 @@ class Layer:
     """Base class of costmap layers (costmap_2d ``Layer``); subclasses set ``type_name``.
 
     A subclass declares its parameters as a frozen dataclass ``Params`` (validated from the
-    config by :mod:`navstack.config`) and overrides the hooks it needs. :meth:`touch` records
-    world areas that changed; the default :meth:`update_bounds` reports and forgets them.
+    config by :mod:`navstack.schema`) and overrides the hooks it needs; every hook is optional.
+    The navigator calls each hook on every layer alike and never asks for a layer's type:
+
+    - once: :meth:`initialize` (joins the costmap, calls :meth:`match_size`), then
+      :meth:`on_map` with the static map, and again whenever the map is replaced;
+    - each control cycle, in this order:
+
+      1. :meth:`on_pose`: the robot's pose, velocity and the time (swap in a new model, clear
+         what the body swept);
+      2. :meth:`on_scan`: the laser scan, when there is one;
+      3. the costmap update, at ``update_frequency``: :meth:`update_bounds` on every enabled
+         layer, then :meth:`update_costs`;
+      4. the behaviour tree, on a bump: :meth:`on_experience` with the bump's collision
+         example, then :meth:`on_bump`, then at once a costmap update; while driving without
+         a bump, :meth:`on_experience` with each free example (labelled only when some layer
+         :attr:`consumes_experience`);
+
+    - recoveries: :meth:`reset` on the :attr:`clearable` layers (transient observations);
+    - memory: :meth:`state` gives what the layer would keep across runs and restarts (JSON
+      types and numpy arrays, or None), :meth:`restore` takes it back, in a fresh layer of
+      the same type, maybe in another process (``Navigator.snapshot`` / ``restore``);
+    - shutdown: :meth:`close`.
+
+    :meth:`touch` records world areas whose costs changed; the default :meth:`update_bounds`
+    reports and forgets them. Layers that own a cost grid derive from :class:`CostLayer`.
     """
 
     type_name: ClassVar[str] = ""
@@ -268,6 +328,8 @@ class Layer:
     default_combination: ClassVar[str] = "max"
     #: Layers that read the combined master (inflation) run after all others.
     runs_last: ClassVar[bool] = False
+    #: A recovery's "clear the costmap" resets this layer (Nav2 ``isClearable``).
+    clearable: ClassVar[bool] = False
 
     def __init__(
         self,
@@ -312,20 +374,58 @@ class Layer:
             self.layered.request_full_update()
         self._enabled = value
 
-    # -- hooks ---------------------------------------------------------------------------------
+    @property
+    def consumes_scans(self) -> bool:
+        """Whether this layer uses laser scans (a robot may skip scanning when none does)."""
+        return type(self).on_scan is not Layer.on_scan
+
+    @property
+    def consumes_experience(self) -> bool:
+        """Whether this layer learns from experience (free examples are labelled only then)."""
+        return type(self).on_experience is not Layer.on_experience
+
+    # -- lifecycle -----------------------------------------------------------------------------
     def initialize(self, layered: LayeredCostmap) -> None:
         """Called once when the layer joins ``layered``; sizes it to the master grid."""
         self.layered = layered
-        self.on_map(layered.info)
+        self.match_size(layered.info)
 
-    def on_map(self, info: GridInfo) -> None:
+    def match_size(self, info: GridInfo) -> None:
         """The master grid was set or changed to ``info``: resize private state."""
         self.info = info
         self.touch(Bounds.of_info(info))
 
-    def on_occupancy(self, grid: OccupancyGrid) -> None:
-        """The layered costmap's occupancy map was set or replaced (static, learned layers)."""
+    def close(self) -> None:
+        """Release what the layer holds (threads, files); called once, when the robot stops."""
 
+    # -- inputs --------------------------------------------------------------------------------
+    def on_map(self, grid: OccupancyGrid) -> None:
+        """The static (occupancy) map was set or replaced."""
+
+    def on_pose(self, pose: Pose, velocity: tuple[float, float], time: float) -> None:
+        """The robot's pose (x, y, theta), velocity (v, omega) and time, once per cycle."""
+
+    def on_scan(self, pose: Pose, scan: LaserObservation) -> None:
+        """A laser scan taken at ``pose``."""
+
+    def on_bump(self, bump: Bump, pose: Pose) -> None:
+        """The bumper fired at ``bump.point``; the robot stood at ``pose``."""
+
+    def on_experience(
+        self, example: CollisionExample, experience: Sequence[CollisionExample]
+    ) -> None:
+        """A labelled example was recorded; ``experience`` is every example so far, it included
+        (the navigator's store, read-only)."""
+
+    # -- memory --------------------------------------------------------------------------------
+    def state(self) -> dict[str, Any] | None:
+        """What this layer remembers (JSON types and numpy arrays), or None for nothing."""
+        return None
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Take back what :meth:`state` gave (possibly in another process)."""
+
+    # -- costs ---------------------------------------------------------------------------------
     def touch(self, bounds: Bounds) -> None:
         """Record that the layer's costs changed inside ``bounds`` (reported on next update)."""
         self._dirty = self._dirty.union(bounds)
@@ -339,11 +439,7 @@ class Layer:
         """Write this layer's costs into ``master`` inside the cell window of ``bounds``."""
 
     def reset(self) -> None:
-        """Drop transient observations (a recovery's clearing); persistent layers keep theirs."""
-
-    def clear(self) -> None:
-        """What a recovery calls: same as :meth:`reset`."""
-        self.reset()
+        """Drop transient observations (a recovery's clearing of a :attr:`clearable` layer)."""
 
     # -- helpers -------------------------------------------------------------------------------
     def combine_into(self, master: Costmap, bounds: Bounds, own: np.ndarray) -> None:
@@ -351,6 +447,39 @@ class Layer:
         win = master.window(bounds)
         if not win.is_empty:
             combine(self.combination, master.costs[win.slices], own[win.slices])
+
+
+class CostLayer(Layer):
+    """A layer that owns a uint8 cost grid on the master's cells (costmap_2d ``CostmapLayer``).
+
+    :attr:`costs` starts as NO_INFORMATION ("no opinion") whenever the grid is resized and is
+    combined into the master by the layer's :attr:`combination`; subclasses write into it and
+    :meth:`touch` what they changed.
+    """
+
+    def __init__(
+        self,
+        params: Any = None,
+        *,
+        name: str | None = None,
+        combination: str | None = None,
+        enabled: bool = True,
+    ) -> None:
+        super().__init__(params, name=name, combination=combination, enabled=enabled)
+        self._costs: np.ndarray | None = None
+
+    @property
+    def costs(self) -> np.ndarray | None:
+        """(rows, cols) uint8 costs of this layer on the master grid (None before it has one)."""
+        return self._costs
+
+    def match_size(self, info: GridInfo) -> None:
+        super().match_size(info)
+        self._costs = np.full(info.shape, NO_INFORMATION, dtype=np.uint8)
+
+    def update_costs(self, master: Costmap, bounds: Bounds) -> None:
+        if self._costs is not None and self._costs.shape == master.costs.shape:
+            self.combine_into(master, bounds, self._costs)
 
 
 class LayeredCostmap:
@@ -385,9 +514,6 @@ class LayeredCostmap:
         self.last_window = CellWindow(0, 0, 0, 0)
         for layer in self._layers:
             layer.initialize(self)
-        if occupancy is None:  # a static layer built with its own map brings it
-            grids = (getattr(layer, "grid", None) for layer in self._layers)
-            occupancy = next((g for g in grids if isinstance(g, OccupancyGrid)), None)
         if occupancy is not None:
             self.set_map(occupancy)
 
@@ -428,10 +554,6 @@ class LayeredCostmap:
         names = ", ".join(layer.name for layer in self._layers)
         raise KeyError(f"no layer named {name!r} (layers: {names})")
 
-    def layers_of_type(self, type_name: str) -> list[Layer]:
-        """The layers whose ``type_name`` is ``type_name``, in combination order."""
-        return [layer for layer in self._layers if layer.type_name == type_name]
-
     def request_full_update(self) -> None:
         """Make the next :meth:`update` recompute every cell."""
         self._full = True
@@ -440,7 +562,7 @@ class LayeredCostmap:
         """Put the master and every layer on a new grid; the next update is a full one."""
         self._master = Costmap.filled(info, FREE_SPACE)
         for layer in self._layers:
-            layer.on_map(info)
+            layer.match_size(info)
         self._full = True
 
     def set_map(self, grid: OccupancyGrid) -> None:
@@ -449,17 +571,24 @@ class LayeredCostmap:
             self.resize(grid.info)
         self._occupancy = grid
         for layer in self._layers:
-            layer.on_occupancy(grid)
+            layer.on_map(grid)
         self._full = True
 
     def clear(self, names: Sequence[str] | None = None) -> None:
-        """Recovery clearing: ``clear()`` the named layers (all by default).
-
-        Persistent layers (bumper) ignore it; their marks survive recoveries.
-        """
-        targets = self._layers if names is None else [self.layer(n) for n in names]
+        """Recovery clearing (Nav2 ``clear_entirely``): :meth:`Layer.reset` the named layers,
+        by default every :attr:`Layer.clearable` one. Memory (bumper marks) is not clearable."""
+        targets = (
+            [layer for layer in self._layers if layer.clearable]
+            if names is None
+            else [self.layer(n) for n in names]
+        )
         for layer in targets:
-            layer.clear()
+            layer.reset()
+
+    def close(self) -> None:
+        """Close every layer (:meth:`Layer.close`)."""
+        for layer in self._layers:
+            layer.close()
 
     def update(self, robot_pose: Pose = (0.0, 0.0, 0.0)) -> Bounds:
         """Recompute the cells of the union of the layers' bounds; return the bounds updated.
@@ -532,7 +661,5 @@ def create_layer(
     """
     cls = layer_class(type_name, source)
     if isinstance(params, Mapping):
-        from navstack.config import from_dict  # config imports this module
-
         params = from_dict(cls.Params, params, path=name, source=source)
     return cls(params, name=name, combination=combination, enabled=enabled)

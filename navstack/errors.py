@@ -21,3 +21,17 @@ class CheckpointError(NavstackError):
 
 class ScenarioError(NavstackError):
     """A scenario file or a world it names is invalid (unreachable goal, start in collision)."""
+
+
+class FieldError(ConfigError):
+    """One parameter's value is out of range; ``key`` names the field within its section.
+
+    Raised by parameter dataclasses; the config reader prefixes the section path and the file,
+    so ``FieldError("inflation_radius", "must be > 0, got -1")`` reads
+    ``configs/x.yaml: costmap.plugins[1].inflation_radius must be > 0, got -1``.
+    """
+
+    def __init__(self, key: str, problem: str) -> None:
+        super().__init__(f"{key} {problem}")
+        self.key = key
+        self.problem = problem

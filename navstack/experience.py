@@ -1,8 +1,13 @@
-"""The experience store: every bump the robot felt, kept on disk as it happens.
+"""The robot's experience: how it is labelled, and the store that keeps it on disk.
 
-Append-only JSON lines, flushed and fsynced on every write, so a crash loses at most the
-example being written; a torn last line is skipped on reading, never fatal. The learning side
-reads it to retrain or fine-tune the learned-collision model.
+A bump is a collision example at the impact point, oriented into the obstacle
+(:func:`bump_example`); every second of collision-free driving gives two free examples
+(:func:`free_points`, :class:`FreeLabeller`). One rule for the navigator and for simulated
+data collection alike (DESIGN.md 6).
+
+The store is append-only JSON lines, flushed and fsynced on every write, so a crash loses at
+most the example being written; a torn last line is skipped on reading, never fatal. The
+learning side reads it to retrain or fine-tune the learned-collision model.
 """
 
 from __future__ import annotations
@@ -51,6 +56,56 @@ def free_points(
     rho = radius * math.sqrt(float(rng.uniform()))
     phi = float(rng.uniform(-math.pi, math.pi))
     return (x + radius * c, y + radius * s), (x + rho * math.cos(phi), y + rho * math.sin(phi))
+
+
+def bump_example(
+    time: float, pose: tuple[float, float, float], point, direction, world: str = ""
+) -> CollisionExample:
+    """The collision example of a bump: at the impact point, oriented into the obstacle."""
+    return CollisionExample(
+        time=float(time),
+        pose=tuple(pose),
+        point=tuple(point),
+        direction=tuple(direction),
+        world=world,
+    )
+
+
+class FreeLabeller:
+    """Labels collision-free driving: every ``period`` seconds while the robot moves at least
+    ``min_speed``, the two free examples of :func:`free_points` with the robot's heading."""
+
+    def __init__(
+        self,
+        *,
+        radius: float,
+        rng: np.random.Generator,
+        world: str = "",
+        period: float = FREE_SAMPLE_PERIOD,
+        min_speed: float = 0.05,
+    ) -> None:
+        self.radius = float(radius)
+        self.rng = rng
+        self.world = world
+        self.period = float(period)
+        self.min_speed = float(min_speed)
+        self._next = 0.0
+
+    def label(
+        self, time: float, pose: tuple[float, float, float], speed: float
+    ) -> list[CollisionExample]:
+        """The free examples due at ``time`` (none, or the front and footprint points)."""
+        if time < self._next or abs(speed) < self.min_speed:
+            return []
+        self._next = time + self.period
+        x, y, th = pose
+        heading = (math.cos(th), math.sin(th))
+        return [
+            CollisionExample(
+                time=time, pose=pose, point=p, direction=heading, label=0, world=self.world
+            )
+            for p in free_points(x, y, th, self.radius, self.rng)
+        ]
 
 
 class ExperienceStore:

@@ -131,3 +131,14 @@ class OccupancyGrid:
             free_thresh=self.free_thresh,
             meta=dict(self.meta),
         )
+
+
+def sample_grid(values: np.ndarray, info: GridInfo, xy: np.ndarray, outside: float) -> np.ndarray:
+    """(..., 2) world points -> (...) entries of a (rows, cols) per-cell array at the cells
+    they lie in; ``outside`` for points off the grid (in ``values``' dtype)."""
+    xy = np.asarray(xy, dtype=np.float64)
+    rc = info.world_to_cell(xy.reshape(-1, 2))
+    inside = info.in_bounds(rc)
+    out = np.full(len(rc), outside, dtype=values.dtype)
+    out[inside] = values[rc[inside, 0], rc[inside, 1]]
+    return out.reshape(xy.shape[:-1])

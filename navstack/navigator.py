@@ -1,8 +1,12 @@
 """The navigator: one observation in, one velocity command out, once per control cycle.
 
-It owns the layered costmap, the A* planner, the DWA controller, the ruckig velocity smoother
-and the behaviour tree, and is what a simulator or a real robot drives. The pose comes with
-the observation: localisation is out of scope (the simulator reports the true pose).
+It owns the layered costmap, the global planner, the DWA controller, the ruckig velocity
+smoother and the behaviour tree, and is what a simulator or a real robot drives. The pose
+comes with the observation: localisation is out of scope (the simulator reports the true
+pose). Every costmap layer receives the robot's inputs through the layer contract
+(:class:`navstack.costmap.Layer`), in the order documented there; the navigator never asks
+what type a layer is. What the layers remember travels through :meth:`Navigator.snapshot`
+and :meth:`Navigator.restore`.
 """
 
 from __future__ import annotations
@@ -12,51 +16,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navstack.behavior import BehaviorParams, angle_diff, build_tree, render_tree
+from navstack.behavior import BehaviorParams, build_tree, render_tree
 from navstack.config import StackConfig, build_costmap
-from navstack.experience import CollisionExample, ExperienceStore
+from navstack.errors import NavstackError
+from navstack.experience import ExperienceStore, FreeLabeller, bump_example
+from navstack.geometry import Pose
 from navstack.grid import OccupancyGrid
-from navstack.planning.astar import AStarPlanner, PlanResult, path_blocked
+from navstack.memory import LayerMemory, Memory
+from navstack.observations import Bump, Command, LaserObservation, Observation
+from navstack.planning.dijkstra import DijkstraPlanner, PlanResult
 from navstack.planning.dwa import DwaController, DwaResult
-from navstack.planning.smoother import BackupProfile, VelocitySmoother, backup_trajectory
-
-Pose = tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class Bump:
-    """A bumper event: time, impact point on the shell, unit direction into the obstacle."""
-
-    time: float
-    point: tuple[float, float]
-    direction: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class LaserObservation:
-    """A laser scan: (N,) beam angles from the heading, (N,) ranges, ``inf`` = no return."""
-
-    angles: np.ndarray
-    ranges: np.ndarray
-
-
-@dataclass(frozen=True)
-class Observation:
-    """What the robot knows at one control cycle."""
-
-    time: float
-    pose: Pose
-    velocity: tuple[float, float]
-    scan: LaserObservation | None = None
-    bumps: tuple[Bump, ...] = ()
-
-
-@dataclass(frozen=True)
-class Command:
-    """A velocity command: linear ``v`` (m/s) and angular ``omega`` (rad/s)."""
-
-    v: float
-    omega: float
+from navstack.planning.paths import path_blocked
+from navstack.planning.smoother import VelocitySmoother
+from navstack.recoveries import BackUp, ProgressChecker, Spin
 
 
 @dataclass
@@ -86,13 +58,27 @@ class Navigator:
         self.config = config
         self.params: BehaviorParams = config.behavior
         self.costmap = build_costmap(config, occupancy)
-        self.planner = AStarPlanner(params=config.planner)
+        self.planner = DijkstraPlanner(params=config.planner)
         self.controller = DwaController(
             params=config.controller, robot_radius=config.costmap.padded_radius
         )
         self.smoother = VelocitySmoother(params=config.smoother)
         self.experience = experience if experience is not None else ExperienceStore()
         self.world_name = world_name
+        self.backup = BackUp(params=config.behavior, smoother=config.smoother)
+        self.spin = Spin(config.behavior)
+        self.progress = ProgressChecker(config.behavior)
+        layers = self.costmap.layers
+        #: Free examples are labelled only when a layer learns from them.
+        self._labeller = (
+            FreeLabeller(
+                radius=config.costmap.robot_radius,
+                rng=np.random.default_rng(seed),
+                world=world_name,
+            )
+            if any(layer.consumes_experience for layer in layers)
+            else None
+        )
         self.tree = build_tree(self)
         self.state = NavigationState()
         self.now = 0.0
@@ -108,38 +94,16 @@ class Navigator:
         self._last_plan_time = -math.inf
         self._plan_revision = -1
         self._costmap_revision = 0
-        self._cmd = (0.0, 0.0)
-        self._direct = True
-        self._backup: BackupProfile | None = None
-        self._backup_start = 0.0
-        self._backup_sign = -1.0
-        self._spin_left = 0.0
-        self._spin_last_yaw = 0.0
-        self._progress_xy: tuple[float, float] = (0.0, 0.0)
-        self._progress_time: float | None = None
-        self._obstacle_layers = self.costmap.layers_of_type("obstacle")
-        self._bumper_layers = self.costmap.layers_of_type("bumper")
-        self._learners = [
-            layer for layer in self.costmap.layers_of_type("learned") if layer.params.online
-        ]
-        self._rng = np.random.default_rng(seed)
         self._last_costmap_update = -math.inf
-        self._next_free_sample = 0.0
+        #: The tree's command this cycle: (v, omega, direct); direct = bypass the smoother.
+        self._cmd = (0.0, 0.0, True)
         self.costmap.update(self.pose)
 
     # -- public API ------------------------------------------------------------------------------
     @property
-    def needs_scan(self) -> bool:
-        """Whether any layer consumes laser scans (the simulator may skip them otherwise)."""
-        return bool(self._obstacle_layers)
-
-    @property
-    def bumper_layers(self) -> list:
-        return list(self._bumper_layers)
-
-    @property
-    def learned_layers(self) -> list:
-        return list(self.costmap.layers_of_type("learned"))
+    def consumes_scans(self) -> bool:
+        """Whether any layer uses laser scans (a robot may skip scanning otherwise)."""
+        return any(layer.consumes_scans for layer in self.costmap.layers)
 
     def set_goal(self, goal_xy: tuple[float, float]) -> None:
         """Start navigating to ``goal_xy``; counters and the path start afresh."""
@@ -149,41 +113,76 @@ class Navigator:
         self._pending.clear()
         self._replan = True
         self._last_plan_time = -math.inf
-        self._progress_time = None
+        self.progress.reset()
         self.controller.reset()
         self.smoother.reset(self.velocity)
         self.tree = build_tree(self)
 
     def step(self, obs: Observation) -> Command:
-        """One control cycle: update the costmap, tick the tree, return the command."""
+        """One control cycle: layers see the robot, the costmap updates, the tree ticks."""
         self.now = float(obs.time)
         self.pose = tuple(float(v) for v in obs.pose)
         self.velocity = (float(obs.velocity[0]), float(obs.velocity[1]))
         self._pending.extend(obs.bumps)
-        for layer in self._learners:
-            layer.poll_model()
+        layers = self.costmap.layers
+        for layer in layers:
+            layer.on_pose(self.pose, self.velocity, self.now)
         if obs.scan is not None:
-            for layer in self._obstacle_layers:
-                layer.mark(self.pose, obs.scan.angles, obs.scan.ranges)
+            for layer in layers:
+                layer.on_scan(self.pose, obs.scan)
         if self.now - self._last_costmap_update >= 1.0 / self.config.costmap.update_frequency:
             self._last_costmap_update = self.now
-            if not self.costmap.update(self.pose).is_empty:
-                self._costmap_revision += 1
+            self._update_costmap()
         if self.state.status != "running":
             return Command(0.0, 0.0)
-        self._direct = False
-        if self._learners and not obs.bumps:
-            self._sample_free()
+        self._cmd = (0.0, 0.0, False)
+        if self._labeller is not None and not obs.bumps:
+            for example in self._labeller.label(self.now, self.pose, self.velocity[0]):
+                self._remember(example)
         self.tree.tick_once()
-        v, w = self._cmd
+        v, w, direct = self._cmd
         if self.state.status != "running":
-            v, w = 0.0, 0.0
-            self._direct = True
-        if self._direct:
+            v, w, direct = 0.0, 0.0, True
+        if direct:
             self.smoother.reset((v, w))
         else:
             v, w = self.smoother.smooth((v, w))
         return Command(float(v), float(w))
+
+    def snapshot(self) -> Memory:
+        """What every layer remembers now (waiting for any learning in progress)."""
+        layers = {}
+        for layer in self.costmap.layers:
+            state = layer.state()
+            if state is not None:
+                layers[layer.name] = LayerMemory(layer.type_name, state)
+        return Memory(layers)
+
+    def restore(self, memory: Memory) -> None:
+        """Give each layer back its memory (by name; a layer absent here is skipped) and bring
+        the costmap up to date. NavstackError when a name belongs to another type of layer or a
+        state does not fit."""
+        restored = False
+        for layer in self.costmap.layers:
+            entry = memory.layers.get(layer.name)
+            if entry is None:
+                continue
+            if entry.type != layer.type_name:
+                raise NavstackError(
+                    f"memory of layer {layer.name!r} is from a {entry.type!r} layer, "
+                    f"this one is {layer.type_name!r}"
+                )
+            try:
+                layer.restore(entry.state)
+            except (ValueError, TypeError, KeyError) as exc:
+                raise NavstackError(f"memory of layer {layer.name!r}: {exc}") from None
+            restored = True
+        if restored:
+            self.costmap.update(self.pose)
+
+    def close(self) -> None:
+        """Stop the layers (background learning included)."""
+        self.costmap.close()
 
     def render_tree(self) -> str:
         return render_tree(self.tree)
@@ -210,67 +209,41 @@ class Navigator:
         return self._pending
 
     def stop(self) -> None:
-        self._set(0.0, 0.0, direct=True)
+        self._cmd = (0.0, 0.0, True)
 
     def command_zero(self) -> None:
-        self._set(0.0, 0.0, direct=True)
+        self._cmd = (0.0, 0.0, True)
 
     def record_collisions(self) -> list[Bump]:
         bumps, self._pending = self._pending, []
         for b in bumps:
-            example = CollisionExample(
-                time=b.time,
-                pose=self.pose,
-                point=tuple(b.point),
-                direction=tuple(b.direction),
-                world=self.world_name,
-            )
-            self._remember(example)
+            self._remember(bump_example(b.time, self.pose, b.point, b.direction, self.world_name))
         self.state.collisions += len(bumps)
         self._recorded = bumps
-        self._set(0.0, 0.0, direct=True)
+        self._cmd = (0.0, 0.0, True)
         return bumps
 
     def mark_bumper(self) -> None:
         for b in self._recorded:
-            for layer in self._bumper_layers:
-                layer.add_point(float(b.point[0]), float(b.point[1]))
-        if self._bumper_layers and not self.costmap.update(self.pose).is_empty:
-            self._costmap_revision += 1
+            for layer in self.costmap.layers:
+                layer.on_bump(b, self.pose)
+        if self._update_costmap():
             self._last_costmap_update = self.now
-        self._set(0.0, 0.0, direct=True)
+        self._cmd = (0.0, 0.0, True)
 
     def start_backup(self) -> None:
-        p = self.params
-        # Move away from what was hit: backwards after a bump in front, forwards after one behind.
-        heading = np.array([math.cos(self.pose[2]), math.sin(self.pose[2])])
-        ahead = [float(np.dot(heading, b.direction)) for b in self._recorded] or [1.0]
-        self._backup_sign = -1.0 if np.mean(ahead) >= 0 else 1.0
-        self._backup = backup_trajectory(
-            p.backup_distance,
-            max_velocity=p.backup_speed,
-            max_accel=float(self.config.smoother.max_accel[0]),
-            max_jerk=float(self.config.smoother.max_jerk[0]),
-            dt=1.0 / self.config.smoother.rate_hz,
-        )
-        self._backup_start = self.now
+        self.backup.start(self.now, self.pose, self._recorded)
 
     def backup_step(self) -> bool:
-        if self._backup is None:
+        if not self.backup.active:
             return True
-        t = self.now - self._backup_start
-        if t >= self._backup.duration or self._pending:
-            self._backup = None
-            self._set(0.0, 0.0, direct=True)
-            return True
-        # velocity_at gives the (negative) back-up speed; the sign flips it forwards if needed.
-        v = -self._backup_sign * self._backup.velocity_at(t + 1.0 / self.config.smoother.rate_hz)
-        self._set(v, 0.0, direct=True)
-        return False
+        v = self.backup.step(self.now, interrupted=bool(self._pending))
+        self._cmd = (0.0 if v is None else v, 0.0, True)
+        return v is None
 
     def request_replan(self) -> None:
         self._replan = True
-        self._progress_time = None
+        self.progress.reset()
         self.controller.reset()
 
     def goal_reached(self) -> bool:
@@ -282,12 +255,12 @@ class Navigator:
     def succeed(self) -> None:
         self.state.status = "succeeded"
         self.state.reason = "goal_reached"
-        self._set(0.0, 0.0, direct=True)
+        self._cmd = (0.0, 0.0, True)
 
     def give_up(self, reason: str) -> None:
         self.state.status = "failed"
         self.state.reason = reason
-        self._set(0.0, 0.0, direct=True)
+        self._cmd = (0.0, 0.0, True)
 
     def compute_path(self) -> bool:
         if self.goal is None:
@@ -318,16 +291,10 @@ class Navigator:
         return True
 
     def follow_path(self) -> bool:
-        p = self.params
-        if self._progress_time is None or (
-            math.dist(self.pose[:2], self._progress_xy) >= p.progress_radius
-        ):
-            self._progress_xy, self._progress_time = self.pose[:2], self.now
-        elif self.now - self._progress_time > p.progress_timeout:
+        if not self.progress.check(self.now, self.pose[:2]):
             self.state.reason = "no_progress"
-            self._progress_time = None
             self._replan = True
-            self._set(0.0, 0.0, direct=True)
+            self._cmd = (0.0, 0.0, True)
             return False
         result = self.controller.compute(
             self.pose, self.velocity, self._remaining_path(), self.costmap.master
@@ -336,67 +303,37 @@ class Navigator:
         if not result.ok:
             self.state.reason = result.reason
             self._replan = True
-            self._set(0.0, 0.0, direct=True)
+            self._cmd = (0.0, 0.0, True)
             return False
-        self._set(result.v, result.omega, direct=False)
+        self._cmd = (result.v, result.omega, False)
         return True
 
     def clear_obstacle_layer(self) -> None:
-        names = [layer.name for layer in self._obstacle_layers]
-        if names:
-            self.costmap.clear(names)
+        self.costmap.clear()
         self._replan = True
 
     def start_spin(self) -> None:
-        self._progress_time = None
-        self._spin_left = self.params.spin_angle
-        self._spin_last_yaw = self.pose[2]
+        self.progress.reset()
+        self.spin.start(self.pose[2])
 
     def spin_step(self) -> bool:
-        turned = abs(angle_diff(self.pose[2], self._spin_last_yaw))
-        self._spin_last_yaw = self.pose[2]
-        self._spin_left -= turned
-        if self._spin_left <= 0.0:
-            self._set(0.0, 0.0, direct=False)
-            return True
-        self._set(0.0, self.params.spin_speed, direct=False)
-        return False
+        done = self.spin.step(self.pose[2])
+        self._cmd = (0.0, 0.0 if done else self.params.spin_speed, False)
+        return done
 
     # -- internals -------------------------------------------------------------------------------
-    def _sample_free(self) -> None:
-        """Every second of collision-free driving, two free examples for online learning:
-        the front point and a random point inside the footprint, with the robot's heading
-        (the labels of the paper's data collection)."""
-        if self.now < self._next_free_sample or abs(self.velocity[0]) < 0.05:
-            return
-        self._next_free_sample = self.now + 1.0
-        x, y, th = self.pose
-        r = self.config.costmap.robot_radius
-        a, rho = self._rng.uniform(0, 2 * math.pi), r * math.sqrt(self._rng.uniform())
-        heading = (math.cos(th), math.sin(th))
-        for px, py in (
-            (x + r * heading[0], y + r * heading[1]),
-            (x + rho * math.cos(a), y + rho * math.sin(a)),
-        ):
-            example = CollisionExample(
-                time=self.now,
-                pose=self.pose,
-                point=(px, py),
-                direction=heading,
-                label=0,
-                world=self.world_name,
-            )
-            self._remember(example)
+    def _update_costmap(self) -> bool:
+        """Update the costmap; True (and a new revision) when some cost changed."""
+        if self.costmap.update(self.pose).is_empty:
+            return False
+        self._costmap_revision += 1
+        return True
 
-    def _remember(self, example: CollisionExample) -> None:
-        """Keep an example in the experience store and show it to the online learners."""
+    def _remember(self, example) -> None:
+        """Keep an example in the experience store and show it to every layer."""
         self.experience.add(example)
-        for layer in self._learners:
-            layer.observe(example)
-
-    def _set(self, v: float, w: float, *, direct: bool) -> None:
-        self._cmd = (float(v), float(w))
-        self._direct = direct
+        for layer in self.costmap.layers:
+            layer.on_experience(example, self.experience.examples)
 
     def _remaining_path(self) -> np.ndarray:
         """The path from the point nearest the robot onwards."""
@@ -404,3 +341,13 @@ class Navigator:
             return self.path
         d = np.hypot(self.path[:, 0] - self.pose[0], self.path[:, 1] - self.pose[1])
         return self.path[int(np.argmin(d)) :]
+
+
+__all__ = [
+    "Bump",
+    "Command",
+    "LaserObservation",
+    "NavigationState",
+    "Navigator",
+    "Observation",
+]

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from navstack.config import load_config
+from navstack.layers.learned import LearnedLayer
 from sims.robot import RobotSpec
 from sims.scenario import (
     load_scenario,
@@ -54,8 +55,9 @@ def run_demo(
             time_limit=spec.time_limit,
             control_rate=spec.control_rate,
         )
-        learned = nav.learned_layers
+        learned = [layer for layer in nav.costmap.layers if isinstance(layer, LearnedLayer)]
         probs = learned[0].probabilities if learned else None
+        nav.close()
         results[path.stem] = (rec, probs)
     head = f"{'config':<10} {'outcome':<9} {'reason':<22} {'collisions':>10} {'time_s':>7}"
     print(head)

@@ -13,10 +13,16 @@ A scenario YAML (DESIGN.md 7)::
     seed: 0
     time_limit: 120.0
     control_rate: 10.0
+    memory: {across_runs: true}           # the robot keeps its memory from run to run
 
 Each run drives the navigator in the pymunk simulator until it reaches the goal, gives up,
 or runs out of time, and records simulated time, distance and every bump (the simulator's
 count, not the navigator's). Same scenario, config and seed give identical records.
+
+Between runs the robot's memory (its layers' ``state()``: bumper marks, a fine-tuned network)
+goes only through ``Navigator.snapshot()`` / ``restore()``; with an output folder it is also
+written to ``memory.npz`` after every run, which ``memory.load`` (or ``navstack run --memory``)
+gives to a later process.
 """
 
 from __future__ import annotations
@@ -30,14 +36,18 @@ from typing import Any, Literal
 
 import numpy as np
 
-from navstack.config import StackConfig, from_dict, load_config, parse_yaml
+from navstack.config import StackConfig, load_config
 from navstack.errors import ConfigError, ScenarioError
 from navstack.experience import ExperienceStore
 from navstack.fileio import atomic_write
 from navstack.grid import OccupancyGrid
-from navstack.navigator import Bump, LaserObservation, Navigator, Observation
+from navstack.memory import Memory, load_memory, save_memory
+from navstack.navigator import Navigator
+from navstack.observations import Bump, LaserObservation, Observation
+from navstack.schema import from_dict, read_yaml_file
 from sims.robot import LaserSpec, RobotSpec
-from sims.worlds import World, generate_world
+from sims.world import World
+from sims.worlds import generate_world
 
 
 @dataclass(frozen=True)
@@ -69,6 +79,18 @@ class SamplerSpec:
 
 
 @dataclass(frozen=True)
+class MemorySpec:
+    """What the robot remembers between the runs of a scenario (its layers' memory)."""
+
+    #: Carry the memory from each run to the next (False: every run starts afresh).
+    across_runs: bool = True
+    #: Only these layers' memory (layer names); None = every layer's.
+    layers: tuple[str, ...] | None = None
+    #: A ``memory.npz`` written by an earlier run to start from (relative to the scenario).
+    load: str | None = None
+
+
+@dataclass(frozen=True)
 class ScenarioSpec:
     """A navigation scenario as read from YAML."""
 
@@ -84,17 +106,14 @@ class ScenarioSpec:
     seed: int = 0
     time_limit: float = 120.0
     control_rate: float = 10.0
+    memory: MemorySpec = field(default_factory=MemorySpec)
 
 
 def load_scenario(path: str | Path) -> tuple[ScenarioSpec, Path]:
     """The scenario in ``path`` and the folder its relative paths are resolved against."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such scenario file") from None
-    try:
-        data = parse_yaml(text, str(path))
+        data = read_yaml_file(path, "scenario")
         spec = from_dict(ScenarioSpec, data if data is not None else {}, source=str(path))
     except ConfigError as e:
         raise ScenarioError(str(e)) from None
@@ -233,12 +252,13 @@ def run_once(
     run: int = 0,
     time_limit: float = 120.0,
     control_rate: float = 10.0,
-    bumper_points: np.ndarray | None = None,
+    memory: Memory | None = None,
     experience: ExperienceStore | None = None,
     record_frames: bool = False,
-    learned_state: dict | None = None,
 ) -> tuple[RunRecord, Navigator]:
-    """Drive the stack from ``start`` to ``goal`` once in a fresh simulator."""
+    """Drive the stack from ``start`` to ``goal`` once in a fresh simulator, starting from the
+    robot's ``memory`` if given. The navigator comes back open: ``snapshot()`` it, then
+    ``close()`` it."""
     from sims.laser import Laser
     from sims.physics import Simulator
 
@@ -262,20 +282,13 @@ def run_once(
         world_name=world.name,
         seed=int(nav_seq.generate_state(1)[0]),
     )
-    # A robot that learns while operating keeps what it learned from run to run.
-    if learned_state:
-        for layer in nav.learned_layers:
-            if layer.learner is not None:
-                layer.experience = list(learned_state["experience"])
-                layer.set_model(learned_state["model"])
-        nav.costmap.update(start)
-    if bumper_points is not None and len(bumper_points):
-        for layer in nav.bumper_layers:
-            for x, y in bumper_points:
-                layer.add_point(float(x), float(y))
+    if memory:
+        nav.restore(memory)
     nav.set_goal(goal)
     laser = (
-        Laser(spec=robot.laser, rng=np.random.default_rng(laser_seq)) if nav.needs_scan else None
+        Laser(spec=robot.laser, rng=np.random.default_rng(laser_seq))
+        if nav.consumes_scans
+        else None
     )
     dt = 1.0 / control_rate
     traj = [sim.pose]
@@ -340,6 +353,14 @@ def run_once(
     return rec, nav
 
 
+def _initial_memory(spec: MemorySpec, base: Path) -> Memory | None:
+    """The memory a scenario starts from (``memory.load``), if any."""
+    if spec.load is None:
+        return None
+    memory = load_memory(base / spec.load)
+    return memory.only(spec.layers) if spec.layers is not None else memory
+
+
 def scenario_seeds(seed: int, runs: int) -> tuple[np.random.Generator, list[int]]:
     """The start/goal sampler's generator and one seed per run, spawned from ``seed``."""
     sampler_seq, run_seq = np.random.SeedSequence(seed).spawn(2)
@@ -399,9 +420,8 @@ def run_scenario(
     if store is not None:
         store.unlink(missing_ok=True)  # a rerun into the same folder starts afresh
     experience = ExperienceStore(store)
+    memory = _initial_memory(spec.memory, base)
     records: list[RunRecord] = []
-    bumper_points: np.ndarray | None = None
-    learned_state: dict | None = None
     lines = []
     for i in tqdm(range(runs), desc=spec.name, unit="run", disable=not progress):
         if spec.start is not None:
@@ -419,20 +439,17 @@ def run_scenario(
             run=i,
             time_limit=spec.time_limit,
             control_rate=spec.control_rate,
-            bumper_points=bumper_points,
+            memory=memory,
             experience=experience,
             record_frames=animate,
-            learned_state=learned_state,
         )
-        online = [layer for layer in nav.learned_layers if layer.learner is not None]
-        if online:
-            online[0].learner.wait()
-            online[0].poll_model()
-            learned_state = {"model": online[0].model, "experience": online[0].experience}
-        if config.bumper_persist_across_runs and nav.bumper_layers:
-            bumper_points = nav.bumper_layers[0].points.copy()
+        if spec.memory.across_runs:
+            memory = nav.snapshot()
+            if spec.memory.layers is not None:
+                memory = memory.only(spec.memory.layers)
             if out is not None:
-                nav.bumper_layers[0].save(out / "bumper_layer.json")
+                save_memory(out / "memory.npz", memory)
+        nav.close()
         records.append(rec)
         lines.append(json.dumps(rec.to_json(), sort_keys=True))
         if out is not None:
@@ -476,6 +493,7 @@ def format_table(records: list[RunRecord], summary: dict[str, Any]) -> str:
 __all__ = [
     "LaserSpec",
     "MapSpec",
+    "MemorySpec",
     "RobotSpec",
     "RunRecord",
     "SamplerSpec",

@@ -1,8 +1,8 @@
-"""Costmap layer plugins: static, inflation, obstacle, bumper (and learned, elsewhere).
+"""Costmap layer plugins: static, inflation, obstacle, bumper and learned.
 
 Each layer is a :class:`navstack.costmap.Layer` subclass registered under the
 ``navstack.layers`` entry-point group; the names below import lazily so that loading one
-plugin does not import the others.
+plugin does not import the others (the learned layer's torch above all).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ _LAZY = {
     "InflationLayer": "navstack.layers.inflation",
     "ObstacleLayer": "navstack.layers.obstacle",
     "BumperLayer": "navstack.layers.bumper",
+    "LearnedLayer": "navstack.layers.learned",
 }
 
 __all__ = sorted(_LAZY)

@@ -16,9 +16,9 @@ from navstack.costmap import (
     Bounds,
     Costmap,
     Layer,
-    Pose,
 )
-from navstack.errors import ConfigError
+from navstack.errors import ConfigError, FieldError
+from navstack.geometry import Pose
 
 # Distances within this of the inflation radius count as inside it (0.55 / 0.05 is 11.000...2).
 _RADIUS_EPS = 1e-9
@@ -41,9 +41,9 @@ class InflationParams:
 
     def __post_init__(self) -> None:
         if not self.inflation_radius > 0:
-            raise ConfigError(f"inflation_radius must be > 0, got {self.inflation_radius}")
+            raise FieldError("inflation_radius", f"must be > 0, got {self.inflation_radius}")
         if not self.cost_scaling_factor > 0:
-            raise ConfigError(f"cost_scaling_factor must be > 0, got {self.cost_scaling_factor}")
+            raise FieldError("cost_scaling_factor", f"must be > 0, got {self.cost_scaling_factor}")
 
 
 def inflation_cost(

@@ -7,15 +7,21 @@ Cells unknown in the map have no opinion (NO_INFORMATION), so unknown stays unkn
 
 The map is segmented once when it arrives and again when the map or the model changes; a
 changed map is re-segmented only inside the window its changed cells can influence.
+
+With ``online: true`` the layer learns while the robot works: each bump fine-tunes a copy of
+the network on the robot's experience (:mod:`navstack.learning.online`), which is swapped in at
+the start of a control cycle (:meth:`LearnedLayer.on_pose`). The fine-tuned network is the
+layer's memory (:meth:`LearnedLayer.state`), carried across runs and restarts.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
@@ -26,12 +32,17 @@ from navstack.costmap import (
     NO_INFORMATION,
     Bounds,
     CellWindow,
+    CostLayer,
     Costmap,
-    Layer,
     window_to_bounds,
 )
-from navstack.errors import ConfigError
+from navstack.errors import FieldError
+from navstack.experience import CollisionExample
+from navstack.geometry import Pose
 from navstack.grid import GridInfo, OccupancyGrid
+
+if TYPE_CHECKING:
+    import torch
 
 #: The model shipped with navstack (trained on the training split; see its MODEL_CARD.md).
 BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "data" / "models" / "dilated_fcn_lenet_60"
@@ -62,9 +73,9 @@ class LearnedParams:
 
     def __post_init__(self) -> None:
         if not 0.0 < self.threshold <= 1.0:
-            raise ConfigError(f"learned.threshold must be in (0, 1], got {self.threshold}")
+            raise FieldError("threshold", f"must be in (0, 1], got {self.threshold}")
         if self.orientations < 1:
-            raise ConfigError(f"learned.orientations must be >= 1, got {self.orientations}")
+            raise FieldError("orientations", f"must be >= 1, got {self.orientations}")
 
 
 def probability_to_costs(probs: np.ndarray, threshold: float, *, graded: bool) -> np.ndarray:
@@ -81,7 +92,7 @@ def probability_to_costs(probs: np.ndarray, threshold: float, *, graded: bool) -
     return costs
 
 
-class LearnedLayer(Layer):
+class LearnedLayer(CostLayer):
     """Segments the static map with a collision network and marks likely collisions."""
 
     type_name = "learned"
@@ -94,18 +105,18 @@ class LearnedLayer(Layer):
         name: str | None = None,
         combination: str | None = None,
         enabled: bool = True,
-        model=None,
+        model: torch.nn.Module | None = None,
     ) -> None:
         super().__init__(params, name=name, combination=combination, enabled=enabled)
         self._lock = threading.Lock()
         self._model = model
         self._model_resolution = 0.05
+        #: True once the network differs from the configured checkpoint (fine-tuned/restored).
+        self._adapted = False
         self._grid: OccupancyGrid | None = None
         self._trinary: np.ndarray | None = None
         self.probabilities: np.ndarray | None = None
-        self._costs: np.ndarray | None = None
         self.segmentations = 0
-        self.experience: list = []
         self._learner = None
         if self.params.online:
             from navstack.learning.online import OnlineLearner, OnlineParams
@@ -121,18 +132,26 @@ class LearnedLayer(Layer):
         """The online learner (None unless ``online: true``)."""
         return self._learner
 
-    def observe(self, example) -> None:
-        """Keep an experience example; a bump starts a fine-tune of the current network."""
-        if self._learner is None:
+    @property
+    def consumes_experience(self) -> bool:
+        return self._learner is not None
+
+    def on_pose(self, pose: Pose, velocity: tuple[float, float], time: float) -> None:
+        """Swap in a fine-tuned network if one is ready (between two control cycles)."""
+        self.poll_model()
+
+    def on_experience(
+        self, example: CollisionExample, experience: Sequence[CollisionExample]
+    ) -> None:
+        """A bump starts a fine-tune of the current network on all the experience so far."""
+        if self._learner is None or example.label != 1 or self._grid is None:
             return
-        self.experience.append(example)
-        if example.label == 1 and self._grid is not None:
-            model = self.model  # loads the checkpoint (and its resolution) on first use
-            self._learner.params = dataclasses.replace(
-                self._learner.params, resolution=self._model_resolution
-            )
-            self._learner.submit(model, self.experience, self._grid)
-            self.poll_model()
+        model = self.model  # loads the checkpoint (and its resolution) on first use
+        self._learner.params = dataclasses.replace(
+            self._learner.params, resolution=self._model_resolution
+        )
+        self._learner.submit(model, experience, self._grid)
+        self.poll_model()
 
     def poll_model(self) -> bool:
         """Swap in a fine-tuned network if one is ready; True when the costs changed."""
@@ -142,7 +161,37 @@ class LearnedLayer(Layer):
         if new is None:
             return False
         self.set_model(new)
+        self._adapted = True
         return True
+
+    # -- memory --------------------------------------------------------------------------------
+    def state(self) -> dict[str, Any] | None:
+        """The fine-tuned network (waiting for a fine-tune in progress); None while the
+        network is still the configured checkpoint."""
+        if self._learner is not None:
+            self._learner.wait()
+            self.poll_model()
+        if not self._adapted:
+            return None
+        from navstack.learning.checkpoint import model_state
+
+        return {"resolution": self._model_resolution, **model_state(self.model)}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Use the network of :meth:`state` instead of the configured checkpoint."""
+        from navstack.learning.checkpoint import model_from_state
+
+        try:
+            resolution = float(state["resolution"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError("learned memory needs a 'resolution'") from None
+        self.set_model(model_from_state(state), resolution=resolution)
+        self._adapted = True
+
+    def close(self) -> None:
+        """Let a fine-tune in progress finish (its result is dropped)."""
+        if self._learner is not None:
+            self._learner.wait()
 
     # -- model -------------------------------------------------------------------------------
     @property
@@ -166,7 +215,11 @@ class LearnedLayer(Layer):
                 self._segment_all()
 
     # -- map ---------------------------------------------------------------------------------
-    def on_occupancy(self, grid: OccupancyGrid) -> None:
+    def match_size(self, info: GridInfo) -> None:
+        super().match_size(info)
+        self._trinary = None  # a new grid: the next map is segmented whole
+
+    def on_map(self, grid: OccupancyGrid) -> None:
         with self._lock:
             old, self._grid = self._trinary, grid
             new = grid.trinary()
@@ -204,19 +257,17 @@ class LearnedLayer(Layer):
         """Re-segment only the cells the changed ones can influence (the receptive field)."""
         from navstack.learning.segmentation import influence_radius, segment_window
 
-        n = int(self.model.input_size)
-        r = influence_radius(n, self.params.orientations)
-        rows, cols = trinary.shape
+        r = influence_radius(int(self.model.input_size), self.params.orientations)
         win = CellWindow(
-            max(int(changed[:, 0].min()) - r, 0),
-            min(int(changed[:, 0].max()) + r + 1, rows),
-            max(int(changed[:, 1].min()) - r, 0),
-            min(int(changed[:, 1].max()) + r + 1, cols),
-        )
+            int(changed[:, 0].min()),
+            int(changed[:, 0].max()) + 1,
+            int(changed[:, 1].min()),
+            int(changed[:, 1].max()) + 1,
+        ).grow(r, trinary.shape)
         part = segment_window(
             self.model,
             trinary,
-            (win.row0, win.row1, win.col0, win.col1),
+            win,
             orientations=self.params.orientations,
             dtype="bf16" if self.params.bf16 else "float32",
         )
@@ -234,13 +285,6 @@ class LearnedLayer(Layer):
         info = self._grid.info
         self.touch(Bounds.of_info(info) if win is None else window_to_bounds(info, win))
 
-    # -- costmap hooks -------------------------------------------------------------------------
-    @property
-    def costs(self) -> np.ndarray | None:
-        return self._costs
-
     def update_costs(self, master: Costmap, bounds: Bounds) -> None:
         with self._lock:
-            if self._costs is None or self._costs.shape != master.costs.shape:
-                return
-            self.combine_into(master, bounds, self._costs)
+            super().update_costs(master, bounds)

@@ -12,13 +12,13 @@ from navstack.costmap import (
     NO_INFORMATION,
     Bounds,
     CellWindow,
-    Costmap,
-    Layer,
-    Pose,
+    CostLayer,
     window_to_bounds,
 )
-from navstack.errors import ConfigError
+from navstack.errors import FieldError
+from navstack.geometry import Pose
 from navstack.grid import GridInfo
+from navstack.observations import LaserObservation
 
 
 @dataclass(frozen=True)
@@ -44,8 +44,8 @@ class ObstacleParams:
             "raytrace_max_range",
             "raytrace_min_range",
         ):
-            if getattr(self, key) < 0:
-                raise ConfigError(f"{key} must be >= 0, got {getattr(self, key)}")
+            if not getattr(self, key) >= 0:
+                raise FieldError(key, f"must be >= 0, got {getattr(self, key)}")
 
 
 def trace_cells(info: GridInfo, origin: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -71,35 +71,19 @@ def trace_cells(info: GridInfo, origin: np.ndarray, ends: np.ndarray) -> tuple[n
     return rows[keep], cols[keep], beam[keep], frac[keep]
 
 
-class ObstacleLayer(Layer):
+class ObstacleLayer(CostLayer):
     """Marks laser returns as LETHAL and clears the free space the beams crossed.
 
     Its own grid starts as NO_INFORMATION (no opinion); it reports only the area each scan
-    touched. ``clear()`` (a recovery) forgets everything it has seen.
+    touched. It is :attr:`clearable`: a recovery's reset forgets everything it has seen.
     """
 
     type_name = "obstacle"
     Params = ObstacleParams
+    clearable = True
 
-    def __init__(
-        self,
-        params: ObstacleParams | None = None,
-        *,
-        name: str | None = None,
-        combination: str | None = None,
-        enabled: bool = True,
-    ) -> None:
-        super().__init__(params, name=name, combination=combination, enabled=enabled)
-        self._costs: np.ndarray | None = None
-
-    @property
-    def costs(self) -> np.ndarray | None:
-        """(rows, cols) uint8 costs seen so far (NO_INFORMATION where nothing was seen)."""
-        return self._costs
-
-    def on_map(self, info: GridInfo) -> None:
-        super().on_map(info)
-        self._costs = np.full(info.shape, NO_INFORMATION, dtype=np.uint8)
+    def on_scan(self, pose: Pose, scan: LaserObservation) -> None:
+        self.mark(pose, scan.angles, scan.ranges)
 
     def mark(self, pose: Pose, angles: np.ndarray, ranges: np.ndarray) -> Bounds:
         """Integrate one scan: sensor pose (x, y, theta), (N,) beam angles, (N,) ranges.
@@ -108,7 +92,7 @@ class ObstacleLayer(Layer):
         no return, NaN ignored. Clears first, then marks. Returns the world bounds touched.
         """
         if self._costs is None or self.info is None:
-            raise ConfigError(f"{self.name}: mark() before the layer is on a costmap")
+            raise RuntimeError(f"{self.name}: mark() before the layer is on a costmap")
         p = self.params
         x, y, theta = (float(v) for v in pose)
         angles = np.asarray(angles, dtype=np.float64).ravel()
@@ -162,7 +146,3 @@ class ObstacleLayer(Layer):
         if self.info is not None:
             self._costs = np.full(self.info.shape, NO_INFORMATION, dtype=np.uint8)
             self.touch(Bounds.of_info(self.info))
-
-    def update_costs(self, master: Costmap, bounds: Bounds) -> None:
-        if self._costs is not None and self._costs.shape == master.costs.shape:
-            self.combine_into(master, bounds, self._costs)

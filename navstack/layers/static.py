@@ -11,8 +11,7 @@ from navstack.costmap import (
     LETHAL_OBSTACLE,
     NO_INFORMATION,
     Bounds,
-    Costmap,
-    Layer,
+    CostLayer,
 )
 from navstack.grid import GridInfo, OccupancyGrid
 
@@ -40,17 +39,17 @@ def occupancy_to_costs(grid: OccupancyGrid, *, track_unknown_space: bool = True)
     return costs
 
 
-class StaticLayer(Layer):
+class StaticLayer(CostLayer):
     """Writes the occupancy map into the master; the master grid is the map's grid.
 
-    The default combination ``overwrite`` copies every cell, unknown included (Nav2's
+    The default combination ``true_overwrite`` copies every cell, unknown included (Nav2's
     ``updateWithTrueOverwrite``): the map's unknown is information, not a lack of opinion.
-    ``max`` combines like any other layer.
+    Any other combination works as for every layer (see ``navstack.costmap.COMBINATIONS``).
     """
 
     type_name = "static"
     Params = StaticParams
-    default_combination = "overwrite"
+    default_combination = "true_overwrite"
 
     def __init__(
         self,
@@ -59,49 +58,24 @@ class StaticLayer(Layer):
         name: str | None = None,
         combination: str | None = None,
         enabled: bool = True,
-        grid: OccupancyGrid | None = None,
     ) -> None:
         super().__init__(params, name=name, combination=combination, enabled=enabled)
         self._grid: OccupancyGrid | None = None
-        self._costs: np.ndarray | None = None
-        if grid is not None:
-            self._load(grid)
 
     @property
     def grid(self) -> OccupancyGrid | None:
         """The occupancy map shown by this layer."""
         return self._grid
 
-    @property
-    def costs(self) -> np.ndarray | None:
-        """(rows, cols) uint8 costs of the map, or None before a map is set."""
-        return self._costs
+    def match_size(self, info: GridInfo) -> None:
+        super().match_size(info)
+        if self._grid is not None and self._grid.info == info:
+            self._load(self._grid)
 
-    def set_map(self, grid: OccupancyGrid) -> None:
-        """Replace the map; the whole costmap is recomputed on the next update."""
-        if self.layered is not None:
-            self.layered.set_map(grid)  # resizes the master if needed, then on_occupancy
-        else:
-            self._load(grid)
-
-    def on_map(self, info: GridInfo) -> None:
-        super().on_map(info)
-        if self._grid is not None and self._grid.info != info:
-            self._costs = None  # stale until a map on this grid arrives
-
-    def on_occupancy(self, grid: OccupancyGrid) -> None:
+    def on_map(self, grid: OccupancyGrid) -> None:
         self._load(grid)
 
     def _load(self, grid: OccupancyGrid) -> None:
         self._grid = grid
         self._costs = occupancy_to_costs(grid, track_unknown_space=self.params.track_unknown_space)
         self.touch(Bounds.of_info(grid.info))
-
-    def update_costs(self, master: Costmap, bounds: Bounds) -> None:
-        if self._costs is None or self._costs.shape != master.costs.shape:
-            return
-        if self.combination == "overwrite":
-            win = master.window(bounds)
-            master.costs[win.slices] = self._costs[win.slices]
-        else:
-            self.combine_into(master, bounds, self._costs)

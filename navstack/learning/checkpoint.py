@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import yaml
 
@@ -219,7 +220,8 @@ def _matching_type(state: Mapping[str, torch.Tensor], config: ModelConfig) -> st
 def load_checkpoint(
     directory: str | os.PathLike[str], *, device: str | torch.device = "cpu"
 ) -> tuple[CollisionNet, ModelConfig]:
-    """(model in eval mode on ``device``, its config) of a checkpoint directory."""
+    """(model in eval mode on ``device``, its config) of a checkpoint directory (its
+    ``config.yml``, or ``config.yaml`` when there is no ``config.yml``, and ``model.pkl``)."""
     root = Path(directory)
     if not root.is_dir():
         what = "is not a directory" if root.exists() else "does not exist"
@@ -295,3 +297,27 @@ def save_checkpoint(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return root
+
+
+def model_state(model: CollisionNet) -> dict[str, Any]:
+    """The network as plain data (``model_type``, ``input_size``, ``weights`` as numpy arrays):
+    what a learned layer remembers, see :func:`model_from_state`."""
+    weights = {k: v.detach().cpu().numpy().copy() for k, v in model.state_dict().items()}
+    return {"model_type": model.model_type, "input_size": int(model.input_size), "weights": weights}
+
+
+def model_from_state(state: Mapping[str, Any], source: str = "<memory>") -> CollisionNet:
+    """The network (eval mode) described by :func:`model_state`'s data; CheckpointError naming
+    ``source`` and the tensor when it does not fit."""
+    try:
+        config = ModelConfig(state["input_size"], state["model_type"])
+        weights = {str(k): torch.from_numpy(np.asarray(v)) for k, v in state["weights"].items()}
+    except (KeyError, TypeError, AttributeError, ConfigError) as e:
+        raise CheckpointError(
+            f"{source}: expected model_type, input_size and weights ({e})"
+        ) from None
+    _check_state(Path(source), weights, config)
+    model = build_model(config.model_type, config.input_size)
+    model.load_state_dict(weights, strict=True)
+    model.eval()
+    return model

@@ -1,1 +1,2 @@
-"""Planning: A* global planner, DWA local planner, ruckig velocity smoother."""
+"""Planning: the global planner (Dijkstra), path helpers, the DWA local planner, the ruckig
+velocity smoother."""

@@ -1,22 +1,22 @@
-"""Global planner: optimal 8-connected grid search over costmap_2d costs, Smac 2D style.
+"""Global planner: Dijkstra's optimal 8-connected grid search over costmap_2d costs.
 
 The search minimises, over 8-connected cell paths, the Smac 2D travel cost: each step costs its
 length times ``1 + cost_travel_multiplier * cost / 252`` of the cell it enters. LETHAL (254) and
 INSCRIBED (253) cells are obstacles; NO_INFORMATION (255) cells are traversable at their raw
 cost (255 / 252, as Smac 2D does) when ``allow_unknown`` is set, obstacles otherwise.
 
-Why Dijkstra rather than a Python A*: a heapq loop in Python expands ~1 us per edge, far too slow
+Why Dijkstra rather than A*: a heapq loop in Python expands ~1 us per edge, far too slow
 for a 384 x 384 map at 1 Hz, so the grid becomes a sparse graph whose topology is cached per
 grid shape and whose weights are one numpy gather per plan; ``scipy.sparse.csgraph.dijkstra``
 then settles it in C. The A* form of the same search (octile potential, Dijkstra on reduced
 costs with a growing limit) was measured too and is slower here: computing the potential costs
-as much as the search saves (see ``benchmarks/bench_astar.py``). The result is the optimal
-8-connected path either way; the octile heuristic is kept as :func:`octile_distance`, used for
-goal selection and available to callers.
+as much as the search saves (see ``benchmarks/bench_planner.py``). The result is the optimal
+8-connected path either way.
 
-The raw cell path is then smoothed (:func:`smooth_path`): line-of-sight shortcuts that never
-cross an obstacle cell and never raise the travel cost, then a Nav2 SimpleSmoother-style
-gradient pass that reverts any point that would enter an obstacle.
+The raw cell path is then smoothed (:func:`navstack.planning.paths.smooth_path`):
+line-of-sight shortcuts that never cross an obstacle cell and never raise the travel cost,
+then a Nav2 SimpleSmoother-style gradient pass that reverts any point that would enter an
+obstacle.
 """
 
 from __future__ import annotations
@@ -29,12 +29,17 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from navstack.costmap import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, NO_INFORMATION
-from navstack.errors import ConfigError
-from navstack.grid import GridInfo
-
-#: Highest cost that is not an obstacle; costs are normalised by it (costmap_2d).
-MAX_NON_OBSTACLE = 252
+from navstack.costmap import (
+    INSCRIBED_INFLATED_OBSTACLE,
+    LETHAL_OBSTACLE,
+    MAX_NON_OBSTACLE,
+    NO_INFORMATION,
+    as_costs,
+    blocked_mask,
+)
+from navstack.errors import FieldError
+from navstack.geometry import disc_cells
+from navstack.planning.paths import smooth_path
 
 _OFFSETS = np.array(
     [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)], dtype=np.int64
@@ -43,7 +48,7 @@ _STEP_LENGTHS = np.hypot(_OFFSETS[:, 0], _OFFSETS[:, 1])
 
 
 @dataclass(frozen=True)
-class AStarParams:
+class PlannerParams:
     """Global planner parameters (Nav2 Smac 2D names where one exists)."""
 
     #: Goal tolerance (m): an occupied or unreachable goal is replaced by the nearest reachable
@@ -91,7 +96,7 @@ class AStarParams:
         ]
         for key, ok, expected in checks:
             if not ok:
-                raise ConfigError(f"planner.{key} must be {expected}, got {getattr(self, key)!r}")
+                raise FieldError(key, f"must be {expected}, got {getattr(self, key)!r}")
 
 
 @dataclass
@@ -114,40 +119,6 @@ class PlanResult:
     goal_yaw: float | None = None
     #: The optimal raw 8-connected cell path, (M, 2) world xy of cell centres.
     raw_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-
-
-def as_costs(costmap: Any) -> tuple[np.ndarray, GridInfo]:
-    """(costs uint8 [row, col], info) from a costmap object (``.costs``, ``.info``) or a tuple."""
-    if isinstance(costmap, tuple):
-        if len(costmap) != 2:
-            raise TypeError("costmap tuple must be (costs, info)")
-        costs, info = costmap
-        if isinstance(costs, GridInfo):
-            costs, info = info, costs
-    else:
-        costs, info = costmap.costs, costmap.info
-    costs = np.asarray(costs)
-    if costs.shape != info.shape:
-        raise ValueError(f"costs shape {costs.shape} != grid shape {info.shape}")
-    if costs.dtype != np.uint8:
-        costs = costs.astype(np.uint8)
-    return costs, info
-
-
-def blocked_mask(costs: np.ndarray, *, allow_unknown: bool = True) -> np.ndarray:
-    """(rows, cols) bool: cells the robot centre may not occupy (inscribed, lethal, unknown?)."""
-    blocked = (costs == INSCRIBED_INFLATED_OBSTACLE) | (costs == LETHAL_OBSTACLE)
-    if not allow_unknown:
-        blocked |= costs == NO_INFORMATION
-    return blocked
-
-
-def octile_distance(a_rc: np.ndarray, b_rc: np.ndarray) -> np.ndarray:
-    """(..., 2) [row, col] pairs -> octile distance in cells (admissible for 8-connected)."""
-    d = np.abs(np.asarray(a_rc, dtype=np.float64) - np.asarray(b_rc, dtype=np.float64))
-    return np.maximum(d[..., 0], d[..., 1]) + (math.sqrt(2.0) - 1.0) * np.minimum(
-        d[..., 0], d[..., 1]
-    )
 
 
 @dataclass(frozen=True)
@@ -185,26 +156,11 @@ def _topology(rows: int, cols: int) -> _Topology:
     return topo
 
 
-def _disc_cells(centre_rc: np.ndarray, radius_cells: float, shape: tuple[int, int]) -> np.ndarray:
-    """(M, 2) in-bounds [row, col] cells whose centres lie within radius of a cell centre."""
-    r = math.floor(radius_cells)
-    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-    keep = dr**2 + dc**2 <= radius_cells**2 + 1e-9
-    cells = np.stack([dr[keep], dc[keep]], axis=-1) + np.asarray(centre_rc)
-    ok = (
-        (cells[:, 0] >= 0)
-        & (cells[:, 0] < shape[0])
-        & (cells[:, 1] >= 0)
-        & (cells[:, 1] < shape[1])
-    )
-    return cells[ok]
-
-
-class AStarPlanner:
+class DijkstraPlanner:
     """Optimal 8-connected cost-aware grid planner with goal tolerance and path smoothing."""
 
-    def __init__(self, *, params: AStarParams | None = None) -> None:
-        self.params = params if params is not None else AStarParams()
+    def __init__(self, *, params: PlannerParams | None = None) -> None:
+        self.params = params if params is not None else PlannerParams()
 
     def cell_weights(self, costs: np.ndarray) -> np.ndarray:
         """(rows, cols) float64 per-cell travel weight ``1 + m * cost / 252``; inf = obstacle."""
@@ -241,14 +197,14 @@ class AStarPlanner:
         w = self.cell_weights(costs)
         # Let the robot leave inscribed space it already sits in (never lethal cells).
         if p.start_escape_radius > 0:
-            esc = _disc_cells(s_rc, p.start_escape_radius / info.resolution, info.shape)
+            esc = disc_cells(info, info.cell_to_world(s_rc), p.start_escape_radius)
             esc = esc[costs[esc[:, 0], esc[:, 1]] == INSCRIBED_INFLATED_OBSTACLE]
             w[esc[:, 0], esc[:, 1]] = 1.0 + p.cost_travel_multiplier * 253.0 / 252.0
         if not np.isfinite(w[s_rc[0], s_rc[1]]):
             w[s_rc[0], s_rc[1]] = 1.0 + p.cost_travel_multiplier * 253.0 / 252.0
 
         # Goal candidates: free cells within tolerance, nearest first.
-        cand = _disc_cells(g_rc, max(p.tolerance / info.resolution, 0.0), info.shape)
+        cand = disc_cells(info, info.cell_to_world(g_rc), p.tolerance)
         cand = cand[np.isfinite(w[cand[:, 0], cand[:, 1]])]
         if len(cand) == 0:
             return PlanResult(ok=False, reason="goal_occupied")
@@ -311,161 +267,3 @@ class AStarPlanner:
             goal_yaw=yaw,
             raw_path=raw,
         )
-
-
-def densify(path: np.ndarray, step: float) -> np.ndarray:
-    """(K, 2) polyline -> (M, 2) points spaced at most ``step`` apart, vertices included."""
-    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-    if len(path) < 2:
-        return path.copy()
-    seg = np.diff(path, axis=0)
-    n = np.maximum(np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step).astype(np.int64), 1)
-    seg_id = np.repeat(np.arange(len(seg)), n)
-    first = np.concatenate([[0], np.cumsum(n)[:-1]])
-    frac = (np.arange(n.sum()) - np.repeat(first, n)) / np.repeat(n, n)
-    pts = path[seg_id] + seg[seg_id] * frac[:, None]
-    return np.concatenate([pts, path[-1:]], axis=0)
-
-
-def _sample_weights(points: np.ndarray, weights: np.ndarray, info: GridInfo) -> np.ndarray:
-    """(M, 2) world points -> (M,) cell weights; off-grid points read inf."""
-    rc = info.world_to_cell(points)
-    inside = info.in_bounds(rc)
-    out = np.full(len(points), np.inf)
-    out[inside] = weights[rc[inside, 0], rc[inside, 1]]
-    return out
-
-
-def _segment_costs(
-    a: np.ndarray, bs: np.ndarray, weights: np.ndarray, info: GridInfo, step: float
-) -> np.ndarray:
-    """(B,) travel cost in cells (length x mean cell weight) of segments a -> bs[j], sampled
-    every ``step`` metres; inf where a sample meets an obstacle or leaves the grid."""
-    d = bs - a
-    length = np.hypot(d[:, 0], d[:, 1])
-    n = np.maximum(np.ceil(length / step).astype(np.int64), 1) + 1
-    seg = np.repeat(np.arange(len(bs)), n)
-    first = np.concatenate([[0], np.cumsum(n)[:-1]])
-    t = (np.arange(n.sum()) - np.repeat(first, n)) / np.repeat(n - 1, n)
-    ws = _sample_weights(a + d[seg] * t[:, None], weights, info)
-    return length / info.resolution * np.add.reduceat(ws, first) / n
-
-
-def _resample(path: np.ndarray, spacing: float) -> np.ndarray:
-    """(K, 2) polyline -> (M, 2) points evenly spaced by arc length, endpoints kept."""
-    seg = np.hypot(*np.diff(path, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
-        return path[[0, -1]].copy()
-    n = max(math.ceil(s[-1] / spacing), 1)
-    t = np.linspace(0.0, s[-1], n + 1)
-    return np.stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])], axis=-1)
-
-
-def smooth_path(
-    path: np.ndarray,
-    weights: np.ndarray,
-    info: GridInfo,
-    *,
-    cumulative_cost: np.ndarray | None = None,
-    spacing: float | None = None,
-    w_data: float = 0.2,
-    w_smooth: float = 0.3,
-    max_iterations: int = 500,
-    tolerance: float = 1e-6,
-) -> np.ndarray:
-    """(K, 2) world path -> (M, 2) smoothed path that never enters an inf-weight cell.
-
-    1. Line-of-sight shortcuts: from each anchor the path jumps to the farthest later vertex
-       whose straight segment (sampled every half cell) crosses no obstacle and whose travel
-       cost (length times mean cell weight) is no more than the path's own between the two, so
-       shortcuts never pull the path closer to obstacles than the optimal search wanted.
-    2. Resampling at ``spacing`` and a gradient pass (Nav2 SimpleSmoother): each interior point
-       moves by ``w_data * (orig - p) + w_smooth * (prev + next - 2p)``; a point whose move
-       lands in an obstacle keeps its old place. If the result is blocked anywhere when sampled
-       densely, the shortcut path is returned instead.
-    """
-    path = np.asarray(path, dtype=np.float64)
-    res = info.resolution
-    spacing = res if spacing is None else spacing
-    if len(path) < 3:
-        return _resample(path, spacing) if len(path) == 2 else path.copy()
-    step = 0.5 * res
-    if cumulative_cost is None:
-        seg_len = np.hypot(*np.diff(path, axis=0).T) / res
-        seg_w = _sample_weights(path[1:], weights, info)
-        seg_w[~np.isfinite(seg_w)] = 1.0
-        cumulative_cost = np.concatenate([[0.0], np.cumsum(seg_len * seg_w)])
-
-    keep = [0]
-    i, k = 0, len(path) - 1
-    batch = 32
-    while i < k:
-        j = i + 1
-        lo = i + 2
-        while lo <= k:
-            cand = np.arange(lo, min(lo + batch, k + 1))
-            costs = _segment_costs(path[i], path[cand], weights, info, step)
-            ok = costs <= cumulative_cost[cand] - cumulative_cost[i] + 1e-9
-            if ok.all():
-                j = int(cand[-1])
-                lo = j + 1
-                continue
-            first_bad = int(np.argmin(ok))
-            if first_bad > 0:
-                j = int(cand[first_bad - 1])
-            break
-        keep.append(j)
-        i = j
-    short = path[keep]
-    dense = _resample(short, spacing)
-    if len(dense) < 3 or max_iterations == 0:
-        return dense
-
-    orig = dense.copy()
-    cur = dense.copy()
-    for _ in range(max_iterations):
-        new = cur.copy()
-        new[1:-1] += w_data * (orig[1:-1] - cur[1:-1]) + w_smooth * (
-            cur[:-2] + cur[2:] - 2.0 * cur[1:-1]
-        )
-        bad = ~np.isfinite(_sample_weights(new, weights, info))
-        bad[[0, -1]] = False
-        new[bad] = cur[bad]
-        change = float(np.abs(new - cur).sum())
-        cur = new
-        if change < tolerance:
-            break
-    if not np.all(np.isfinite(_sample_weights(densify(cur, step), weights, info))):
-        return dense
-    return cur
-
-
-def path_blocked(
-    costmap: Any,
-    path: np.ndarray,
-    *,
-    allow_unknown: bool = True,
-    skip_distance: float = 0.0,
-) -> bool:
-    """True when the (K, 2) world path, sampled every half cell, touches an inscribed, lethal
-    (or, without ``allow_unknown``, unknown) cell or leaves the grid.
-
-    The first ``skip_distance`` metres are ignored, so a robot standing in inscribed space
-    (just after a bump) does not make its own path look blocked; a navigator replans on True.
-    """
-    costs, info = as_costs(costmap)
-    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-    if len(path) == 0:
-        return False
-    pts = densify(path, 0.5 * info.resolution)
-    if skip_distance > 0 and len(pts) > 1:
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        pts = pts[s >= skip_distance]
-        if len(pts) == 0:
-            return False
-    rc = info.world_to_cell(pts)
-    inside = info.in_bounds(rc)
-    if not inside.all():
-        return True
-    return bool(blocked_mask(costs[rc[:, 0], rc[:, 1]], allow_unknown=allow_unknown).any())

@@ -42,11 +42,17 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from navstack.costmap import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, NO_INFORMATION
-from navstack.errors import ConfigError
-from navstack.planning.astar import MAX_NON_OBSTACLE, as_costs, densify
-
-Pose = tuple[float, float, float]
+from navstack.costmap import (
+    INSCRIBED_INFLATED_OBSTACLE,
+    LETHAL_OBSTACLE,
+    MAX_NON_OBSTACLE,
+    NO_INFORMATION,
+    as_costs,
+)
+from navstack.errors import ConfigError, FieldError
+from navstack.geometry import Pose, wrap_angle
+from navstack.grid import sample_grid
+from navstack.planning.paths import densify
 
 
 @dataclass(frozen=True)
@@ -109,7 +115,7 @@ class DwaParams:
         ]
         for key in positive:
             if not getattr(self, key) > 0:
-                raise ConfigError(f"controller.{key} must be > 0, got {getattr(self, key)!r}")
+                raise FieldError(key, f"must be > 0, got {getattr(self, key)!r}")
         non_negative = [
             "path_distance_bias",
             "goal_distance_bias",
@@ -124,40 +130,34 @@ class DwaParams:
         ]
         for key in non_negative:
             if not getattr(self, key) >= 0:
-                raise ConfigError(f"controller.{key} must be >= 0, got {getattr(self, key)!r}")
+                raise FieldError(key, f"must be >= 0, got {getattr(self, key)!r}")
         for key in ("vx_samples", "vth_samples"):
             if not (isinstance(getattr(self, key), int) and getattr(self, key) >= 1):
-                raise ConfigError(
-                    f"controller.{key} must be an int >= 1, got {getattr(self, key)!r}"
-                )
+                raise FieldError(key, f"must be an int >= 1, got {getattr(self, key)!r}")
         if not self.min_vel_x <= self.max_vel_x:
-            raise ConfigError(
-                f"controller.min_vel_x must be <= max_vel_x ({self.max_vel_x}), "
-                f"got {self.min_vel_x!r}"
+            raise FieldError(
+                "min_vel_x", f"must be <= max_vel_x ({self.max_vel_x}), got {self.min_vel_x!r}"
             )
         if self.max_vel_x <= 0:
-            raise ConfigError(f"controller.max_vel_x must be > 0, got {self.max_vel_x!r}")
+            raise FieldError("max_vel_x", f"must be > 0, got {self.max_vel_x!r}")
         if self.sim_dt > self.sim_time:
-            raise ConfigError(
-                f"controller.sim_dt must be <= sim_time ({self.sim_time}), got {self.sim_dt}"
-            )
+            raise FieldError("sim_dt", f"must be <= sim_time ({self.sim_time}), got {self.sim_dt}")
         if self.yaw_goal_tolerance is not None and not self.yaw_goal_tolerance > 0:
-            raise ConfigError(
-                "controller.yaw_goal_tolerance must be > 0 or null, "
-                f"got {self.yaw_goal_tolerance!r}"
+            raise FieldError(
+                "yaw_goal_tolerance", f"must be > 0 or null, got {self.yaw_goal_tolerance!r}"
             )
         if self.rotate_to_heading_angle is not None and not (
             0 < self.rotate_to_heading_exit_angle <= self.rotate_to_heading_angle <= math.pi
         ):
-            raise ConfigError(
-                "controller.rotate_to_heading_exit_angle and rotate_to_heading_angle must satisfy "
+            raise FieldError(
+                "rotate_to_heading_exit_angle",
+                "and rotate_to_heading_angle must satisfy "
                 f"0 < exit <= angle <= pi, got {self.rotate_to_heading_exit_angle!r} and "
-                f"{self.rotate_to_heading_angle!r}"
+                f"{self.rotate_to_heading_angle!r}",
             )
         if self.footprint_check not in ("centre", "footprint"):
-            raise ConfigError(
-                "controller.footprint_check must be 'centre' or 'footprint', "
-                f"got {self.footprint_check!r}"
+            raise FieldError(
+                "footprint_check", f"must be 'centre' or 'footprint', got {self.footprint_check!r}"
             )
 
 
@@ -181,11 +181,6 @@ class DwaResult:
     local_goal: np.ndarray | None = None
 
 
-def _wrap(a: np.ndarray | float) -> Any:
-    """Angles wrapped to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def _sign(x: float, deadband: float) -> int:
     return 0 if abs(x) <= deadband else (1 if x > 0 else -1)
 
@@ -195,7 +190,7 @@ class DwaController:
 
     def __init__(self, *, params: DwaParams | None = None, robot_radius: float) -> None:
         if not robot_radius > 0:
-            raise ConfigError(f"controller.robot_radius must be > 0, got {robot_radius!r}")
+            raise ConfigError(f"robot_radius must be > 0, got {robot_radius!r}")
         self.params = params if params is not None else DwaParams()
         self.robot_radius = float(robot_radius)
         self._disc_cache: tuple[np.ndarray, float, np.ndarray] | None = None
@@ -254,7 +249,7 @@ class DwaController:
         # Rotation shim: turn in place first when the path leaves far off our heading.
         if p.rotate_to_heading_angle is not None:
             carrot = self._point_at(dense, arc, s0 + p.forward_sampling_distance)
-            err = float(_wrap(math.atan2(carrot[1] - y, carrot[0] - x) - th))
+            err = float(wrap_angle(math.atan2(carrot[1] - y, carrot[0] - x) - th))
             if abs(err) > p.rotate_to_heading_angle:
                 self._rotating = True
             elif abs(err) < p.rotate_to_heading_exit_angle:
@@ -283,7 +278,7 @@ class DwaController:
             "goal_dist": p.goal_distance_bias
             * np.hypot(end[:, 0] - local_goal[0], end[:, 1] - local_goal[1]),
             "obstacle": p.occdist_scale * max_cost,
-            "heading": p.heading_bias * np.abs(_wrap(end[:, 2] - local_yaw[nearest])),
+            "heading": p.heading_bias * np.abs(wrap_angle(end[:, 2] - local_yaw[nearest])),
             "oscillation": p.oscillation_scale * self._oscillating(vs, ws),
         }
         total = sum(scores.values())
@@ -353,22 +348,13 @@ class DwaController:
         out[:, 1:, 0], out[:, 1:, 1], out[:, 1:, 2] = px, py, theta
         return out
 
-    def _lookup(self, xy: np.ndarray, costs: np.ndarray, info: Any) -> np.ndarray:
-        """(..., 2) world points -> (...,) uint8 costs; off-grid reads LETHAL."""
-        shape = xy.shape[:-1]
-        rc = info.world_to_cell(xy.reshape(-1, 2))
-        inside = info.in_bounds(rc)
-        out = np.full(len(rc), LETHAL_OBSTACLE, dtype=np.uint8)
-        out[inside] = costs[rc[inside, 0], rc[inside, 1]]
-        return out.reshape(shape)
-
     def _check(
         self, traj: np.ndarray, costs: np.ndarray, info: Any
     ) -> tuple[np.ndarray, np.ndarray]:
         """(S,) valid rollouts and (S,) highest normalised cost along each (unknown reads 0)."""
         p = self.params
-        c = self._lookup(traj[:, 1:, :2], costs, info)
-        start_cost = int(self._lookup(traj[:1, 0, :2], costs, info)[0])
+        c = sample_grid(costs, info, traj[:, 1:, :2], LETHAL_OBSTACLE)
+        start_cost = int(sample_grid(costs, info, traj[:1, 0, :2], LETHAL_OBSTACLE)[0])
         unknown = c == NO_INFORMATION
         blocked = c == LETHAL_OBSTACLE
         escaping = start_cost == INSCRIBED_INFLATED_OBSTACLE
@@ -412,7 +398,7 @@ class DwaController:
             if fp is None:
                 continue
             moved = math.hypot(x - fp[0], y - fp[1]) >= p.oscillation_reset_dist
-            turned = abs(float(_wrap(th - fp[2]))) >= p.oscillation_reset_angle
+            turned = abs(float(wrap_angle(th - fp[2]))) >= p.oscillation_reset_angle
             if moved or turned:
                 self._flip_pose[axis] = None
         self._pose = (x, y, th)
@@ -488,7 +474,7 @@ class DwaController:
         """Goal position reached: stop, or first turn in place to ``goal_yaw``."""
         p = self.params
         if goal_yaw is not None and p.yaw_goal_tolerance is not None:
-            err = float(_wrap(goal_yaw - th))
+            err = float(wrap_angle(goal_yaw - th))
             if abs(err) > p.yaw_goal_tolerance:
                 res = self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_goal")
                 if res is not None:

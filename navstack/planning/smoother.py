@@ -23,7 +23,7 @@ from ruckig import (
     Trajectory,
 )
 
-from navstack.errors import ConfigError
+from navstack.errors import ConfigError, FieldError
 
 Pair = tuple[float, float]
 
@@ -33,11 +33,11 @@ def _check_pair(key: str, value: object, *, allow_zero: bool = False) -> tuple[f
     try:
         a, b = (float(x) for x in value)  # type: ignore[union-attr]
     except (TypeError, ValueError) as e:
-        raise ConfigError(f"smoother.{key} must be a (linear, angular) pair, got {value!r}") from e
+        raise FieldError(key, f"must be a (linear, angular) pair, got {value!r}") from e
     for x in (a, b):
         if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
             expected = ">= 0" if allow_zero else "> 0"
-            raise ConfigError(f"smoother.{key} values must be finite and {expected}, got {value!r}")
+            raise FieldError(key, f"values must be finite and {expected}, got {value!r}")
     return a, b
 
 
@@ -62,11 +62,11 @@ class SmootherParams:
                 "min_velocity", tuple(-float(x) for x in self.min_velocity), allow_zero=True
             )
             if any(-lo > hi for lo, hi in zip(vmin, vmax, strict=False)):
-                raise ConfigError(
-                    f"smoother.min_velocity must be <= max_velocity, got {self.min_velocity!r}"
+                raise FieldError(
+                    "min_velocity", f"must be <= max_velocity, got {self.min_velocity!r}"
                 )
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise ConfigError(f"smoother.rate_hz must be > 0, got {self.rate_hz!r}")
+            raise FieldError("rate_hz", f"must be > 0, got {self.rate_hz!r}")
 
     @property
     def lower_velocity(self) -> Pair:

@@ -46,11 +46,16 @@ def test_the_shipped_configs_load(name):
     assert config.costmap.plugins[-1].type == "inflation"
 
 
-def test_the_bumper_config_keeps_bumps_across_runs_and_the_baseline_does_not():
-    assert load_config(CONFIGS / "bumper.yaml").bumper_persist_across_runs is True
-    assert load_config(CONFIGS / "baseline.yaml").bumper_persist_across_runs is False
+def test_the_bumper_config_adds_a_bumper_layer_between_the_map_and_inflation():
     types = [p.type for p in load_config(CONFIGS / "bumper.yaml").costmap.plugins]
     assert types == ["static", "bumper", "inflation"]
+
+
+def test_memory_across_runs_is_not_a_stack_setting(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("bumper_persist_across_runs: true\n")
+    with pytest.raises(ConfigError, match="bumper_persist_across_runs: unknown key"):
+        load_config(path)
 
 
 def test_an_empty_config_gives_the_defaults():
@@ -127,7 +132,7 @@ def test_a_plugin_without_type_is_refused():
 
 def test_two_plugins_with_one_name_are_refused():
     plugins = [{"name": "a", "type": "static"}, {"name": "a", "type": "inflation"}]
-    with pytest.raises(ConfigError, match=r"c.yaml: costmap.plugins\[1\].name: 'a' is used twice"):
+    with pytest.raises(ConfigError, match=r"c.yaml: costmap.plugins\[1\].name 'a' is used twice"):
         config_from_dict({"costmap": {"plugins": plugins}}, "c.yaml")
 
 

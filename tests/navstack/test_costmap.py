@@ -2,12 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,8 +26,6 @@ from navstack.costmap import (
 )
 from navstack.errors import ConfigError
 from navstack.grid import GridInfo
-
-PLUGIN_SRC = Path(__file__).resolve().parents[1] / "data" / "plugin_pkg"
 
 INFO = GridInfo(resolution=0.1, width=20, height=10)
 
@@ -205,25 +198,6 @@ def test_create_layer_validates_mapping_params_against_the_layer_params():
 def test_combination_must_be_a_known_method():
     with pytest.raises(ConfigError, match="combination"):
         FillLayer(Bounds(0, 0, 1, 1), combination="min")
-
-
-@pytest.fixture
-def installed_plugin(tmp_path, monkeypatch):
-    """The test plugin pip-installed (offline) into a temporary site dir on sys.path."""
-    src = tmp_path / "src"
-    shutil.copytree(PLUGIN_SRC, src)  # the build writes egg-info next to the sources
-    site = tmp_path / "site"
-    env = {**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1", "PIP_NO_INPUT": "1"}
-    cmd = [sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation"]
-    cmd += ["--no-index", "--quiet", "--target", str(site), str(src)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
-    assert proc.returncode == 0, proc.stderr
-    monkeypatch.syspath_prepend(str(site))
-    layer_registry.cache_clear()
-    yield site
-    layer_registry.cache_clear()
-    for mod in [m for m in sys.modules if m.startswith("navstack_hello_layer")]:
-        del sys.modules[mod]
 
 
 def test_a_layer_from_a_separately_installed_package_is_found_by_entry_point(installed_plugin):

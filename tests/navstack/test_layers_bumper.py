@@ -1,17 +1,16 @@
-"""Bumper layer: persistent impact marks, recovery clearing, forgetting and save/load."""
+"""Bumper layer: persistent impact marks, recovery clearing, forgetting and memory."""
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 import pytest
 
 from navstack.costmap import FREE_SPACE, LETHAL_OBSTACLE, LayeredCostmap, bounds_to_window
-from navstack.errors import MapFormatError
 from navstack.grid import GridInfo
 from navstack.layers.bumper import BumperLayer, BumperParams
 from navstack.layers.obstacle import ObstacleLayer
+from navstack.memory import LayerMemory, Memory, load_memory, save_memory
+from navstack.observations import Bump
 
 INFO = GridInfo(resolution=0.05, width=40, height=40)
 
@@ -53,11 +52,19 @@ def test_bumper_marks_survive_a_recovery_clearing():
     lc, layer = _bumper()
     layer.add_point(1.0, 1.0)
     lc.update()
+    assert not layer.clearable
     lc.clear()
-    layer.clear()
     lc.update()
     assert (lc.costs == LETHAL_OBSTACLE).any()
     assert len(layer.points) == 1
+
+
+def test_a_bump_seen_through_the_contract_marks_its_impact_point():
+    lc, layer = _bumper()
+    layer.on_bump(Bump(time=1.0, point=(1.025, 1.025), direction=(1.0, 0.0)), (0.8, 1.0, 0.0))
+    lc.update()
+    assert lc.costs[20, 20] == LETHAL_OBSTACLE
+    np.testing.assert_array_equal(layer.points, [[1.025, 1.025]])
 
 
 def test_forget_removes_every_mark():
@@ -71,44 +78,42 @@ def test_forget_removes_every_mark():
     assert layer.points.shape == (0, 2)
 
 
-def test_saved_marks_load_into_a_new_layer_with_the_same_costs(tmp_path):
+def test_remembered_marks_restore_into_a_new_layer_with_the_same_costs(tmp_path):
     lc, layer = _bumper(radius=0.08)
     layer.add_point(1.0, 1.0)
     layer.add_point(0.3, 1.5)
     lc.update()
-    path = tmp_path / "map.bumper.json"
-    layer.save(path)
-    lc2, fresh = _bumper(radius=0.05)
-    fresh.load(path)
+    path = save_memory(tmp_path / "memory.npz", Memory({"b": LayerMemory("bumper", layer.state())}))
+    lc2, fresh = _bumper(radius=0.08)
+    fresh.restore(load_memory(path).layers["b"].state)
     lc2.update()
-    assert fresh.radius == 0.08
     np.testing.assert_array_equal(fresh.points, layer.points)
     np.testing.assert_array_equal(lc2.costs, lc.costs)
 
 
-def test_save_writes_plain_json_and_leaves_no_temporary_file(tmp_path):
+def test_a_layer_without_marks_has_nothing_to_remember():
+    _, layer = _bumper()
+    assert layer.state() is None
+
+
+def test_restoring_replaces_the_marks_a_layer_had():
+    lc, layer = _bumper()
+    layer.add_point(0.325, 1.525)  # cell (30, 6)
+    layer.restore({"points": [[1.025, 1.025]]})
+    np.testing.assert_array_equal(layer.points, [[1.025, 1.025]])
+    lc.update()
+    assert lc.costs[30, 6] != LETHAL_OBSTACLE and lc.costs[20, 20] == LETHAL_OBSTACLE
+
+
+@pytest.mark.parametrize(
+    "state", [{}, {"points": [[1.0]]}, {"points": "x"}, {"points": [[1.0, float("nan")]]}]
+)
+def test_a_malformed_memory_is_refused_and_keeps_the_marks(state):
     _, layer = _bumper()
     layer.add_point(1.0, 2.0)
-    path = tmp_path / "bumps.json"
-    layer.save(path)
-    layer.save(path)  # replacing an existing file
-    assert json.loads(path.read_text()) == {"version": 1, "radius": 0.05, "points": [[1.0, 2.0]]}
-    assert [p.name for p in tmp_path.iterdir()] == ["bumps.json"]
-
-
-def test_loading_a_missing_file_fails_unless_allowed(tmp_path):
-    _, layer = _bumper()
-    with pytest.raises(MapFormatError, match="no such bumper file"):
-        layer.load(tmp_path / "none.json")
-    assert layer.load(tmp_path / "none.json", missing_ok=True).is_empty
-
-
-def test_loading_a_malformed_file_names_it(tmp_path):
-    _, layer = _bumper()
-    path = tmp_path / "bad.json"
-    path.write_text('{"radius": 0.05, "points": [[1.0]]}')
-    with pytest.raises(MapFormatError, match=r"bad\.json: not a bumper file"):
-        layer.load(path)
+    with pytest.raises(ValueError, match="bumper memory"):
+        layer.restore(state)
+    np.testing.assert_array_equal(layer.points, [[1.0, 2.0]])
 
 
 def test_marks_are_redrawn_when_the_map_changes_grid():

@@ -10,12 +10,13 @@ import pytest
 import torch
 
 import navstack.learning.segmentation as segmentation
-from navstack.config import build_costmap, config_from_dict, parse_yaml
+from navstack.config import build_costmap, config_from_dict
 from navstack.costmap import (
     FREE_SPACE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,
     Bounds,
+    CellWindow,
     LayeredCostmap,
     bounds_to_window,
     layer_class,
@@ -28,6 +29,7 @@ from navstack.layers.static import StaticLayer, StaticParams
 from navstack.learning.checkpoint import ModelConfig, save_checkpoint
 from navstack.learning.models import CollisionNet, build_model
 from navstack.learning.segmentation import influence_radius, segment_map
+from navstack.schema import parse_yaml
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 N = 20
@@ -115,7 +117,7 @@ def test_graded_costs_grow_with_the_probability_below_the_threshold():
 def test_the_layer_marks_its_models_probabilities_as_costs_cell_by_cell():
     grid = room()
     layer = _layer(centre_model(0.3, 0.9), orientations=4, graded=True)
-    layer.on_occupancy(grid)
+    layer.on_map(grid)
     known = ~np.isnan(layer.probabilities)
     occupied, free = grid.trinary() == 1.0, grid.trinary() == 0.0
     np.testing.assert_allclose(layer.probabilities[occupied], 0.9, atol=1e-5)
@@ -128,7 +130,7 @@ def test_the_layer_marks_its_models_probabilities_as_costs_cell_by_cell():
 
 def test_without_grading_the_cells_below_the_threshold_are_free():
     layer = _layer(centre_model(0.3, 0.9), orientations=4)
-    layer.on_occupancy(room())
+    layer.on_map(room())
     assert set(np.unique(layer.costs).tolist()) == {FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION}
 
 
@@ -148,7 +150,7 @@ def test_unknown_cells_keep_what_the_static_layer_says(track_unknown):
 def test_the_layer_equals_segment_map_at_eight_orientations():
     grid, model = cluttered(), random_model(1)
     layer = _layer(model)
-    layer.on_occupancy(grid)
+    layer.on_map(grid)
     want = segment_map(grid, model, 0.05, orientations=8).data
     np.testing.assert_allclose(layer.probabilities, want, atol=1e-6)
     assert layer.segmentations == 1
@@ -159,43 +161,43 @@ def test_a_changed_map_is_resegmented_only_in_the_window_and_equals_a_full_segme
 ):
     grid, model = cluttered(), random_model(2)
     layer = _layer(model)
-    layer.on_occupancy(grid)
+    layer.on_map(grid)
     layer.update_bounds((0.0, 0.0, 0.0), Bounds.empty())  # forget the first full touch
     windows = []
     real = segmentation.segment_window
 
     def spy(model, trinary, window, **kw):
-        windows.append(tuple(window))
+        windows.append(window)
         return real(model, trinary, window, **kw)
 
     monkeypatch.setattr(segmentation, "segment_window", spy)
     data = grid.data.copy()
     data[30:34, 40:43] = 1.0 - np.nan_to_num(data[30:34, 40:43], nan=1.0)
     changed = OccupancyGrid(grid.info, data)
-    layer.on_occupancy(changed)
+    layer.on_map(changed)
 
     r = influence_radius(N, 8)
-    assert windows == [(30 - r, 34 + r, 40 - r, 43 + r)]
+    assert windows == [CellWindow(30 - r, 34 + r, 40 - r, 43 + r)]
     assert layer.segmentations == 2
     full = segment_map(changed, model, 0.05, orientations=8).data
     np.testing.assert_allclose(layer.probabilities, full, atol=1e-5)
     touched = bounds_to_window(grid.info, layer.update_bounds((0, 0, 0), Bounds.empty()))
-    assert (touched.row0, touched.row1, touched.col0, touched.col1) == windows[0]
+    assert touched == windows[0]
 
 
 def test_the_same_map_again_is_not_resegmented():
     layer = _layer(random_model(0))
     grid = cluttered()
-    layer.on_occupancy(grid)
-    layer.on_occupancy(OccupancyGrid(grid.info, grid.data.copy()))
+    layer.on_map(grid)
+    layer.on_map(OccupancyGrid(grid.info, grid.data.copy()))
     assert layer.segmentations == 1
 
 
 def test_a_map_on_a_new_grid_is_segmented_whole():
     layer = _layer(random_model(0))
-    layer.on_occupancy(cluttered(rows=40, cols=40))
+    layer.on_map(cluttered(rows=40, cols=40))
     bigger = cluttered(seed=1, rows=50, cols=45)
-    layer.on_occupancy(bigger)
+    layer.on_map(bigger)
     assert layer.probabilities.shape == (50, 45)
     np.testing.assert_allclose(
         layer.probabilities, segment_map(bigger, layer.model, 0.05).data, atol=1e-6
@@ -205,7 +207,7 @@ def test_a_map_on_a_new_grid_is_segmented_whole():
 def test_set_model_resegments_the_map_with_the_new_network():
     grid = room()
     layer = _layer(centre_model(0.3, 0.9), orientations=4)
-    layer.on_occupancy(grid)
+    layer.on_map(grid)
     layer.update_bounds((0.0, 0.0, 0.0), Bounds.empty())
     layer.set_model(centre_model(0.6, 0.9))
     free = grid.trinary() == 0.0
@@ -237,7 +239,7 @@ def test_a_bad_model_path_is_a_checkpoint_error_naming_the_file(tmp_path):
     missing = tmp_path / "no_such_model"
     layer = LearnedLayer(LearnedParams(model=str(missing)))
     with pytest.raises(CheckpointError, match="no_such_model"):
-        layer.on_occupancy(room())
+        layer.on_map(room())
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "config.yml").write_text("input_size: 20\nmodel_type: dilated_fcn_lenet\n")

@@ -5,16 +5,18 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pytest
 
-from navstack.config import StackConfig, load_config
-from navstack.costmap import LETHAL_OBSTACLE
+from navstack.config import StackConfig, config_from_dict, load_config
+from navstack.costmap import LETHAL_OBSTACLE, Layer
 from navstack.errors import NavstackError
 from navstack.experience import CollisionExample, ExperienceStore, read_examples
 from navstack.grid import GridInfo, OccupancyGrid
-from navstack.navigator import Bump, Navigator, Observation
+from navstack.layers.bumper import BumperLayer
+from navstack.navigator import Bump, LaserObservation, Navigator, Observation
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 DT = 0.1
@@ -145,7 +147,7 @@ def test_a_bump_is_recorded_as_a_collision_example_in_the_experience_store(bumpe
 def test_a_bump_marks_the_bumper_layer_lethal_at_the_impact_point(bumped):
     nav, _, store = bumped
     point = store.examples[0].point
-    (layer,) = nav.bumper_layers
+    (layer,) = [la for la in nav.costmap.layers if isinstance(la, BumperLayer)]
     assert layer.points == pytest.approx(np.array([point]))
     assert nav.costmap.master.cost_at(np.array([point]))[0] == LETHAL_OBSTACLE
 
@@ -154,6 +156,86 @@ def test_after_the_bump_reaction_the_run_still_reaches_the_goal(bumped):
     nav, _, _ = bumped
     assert nav.state.status == "succeeded"
     assert nav.state.plans >= 2
+
+
+def test_a_snapshot_holds_the_bumps_and_restores_them_into_a_new_navigator(bumped, bumper_config):
+    nav, _, store = bumped
+    memory = nav.snapshot()
+    assert set(memory.layers) == {"bumper_layer"}
+    assert memory.layers["bumper_layer"].state["points"] == [list(store.examples[0].point)]
+    fresh = Navigator(config=bumper_config, occupancy=room())
+    assert not np.array_equal(fresh.costmap.costs, nav.costmap.costs)
+    fresh.restore(memory)
+    np.testing.assert_array_equal(fresh.costmap.costs, nav.costmap.costs)
+
+
+def test_memory_for_a_layer_this_stack_lacks_is_skipped(bumped):
+    nav, _, _ = bumped
+    plain = Navigator(config=StackConfig(), occupancy=room())
+    before = plain.costmap.costs.copy()
+    plain.restore(nav.snapshot())
+    np.testing.assert_array_equal(plain.costmap.costs, before)
+
+
+class _Recorder(Layer):
+    """Logs every hook the navigator calls, to check the documented order."""
+
+    type_name = "recorder"
+    log: ClassVar[list[str]] = []
+
+    def on_map(self, grid):
+        self.log.append("map")
+
+    def on_pose(self, pose, velocity, time):
+        self.log.append("pose")
+
+    def on_scan(self, pose, scan):
+        self.log.append("scan")
+
+    def update_bounds(self, robot_pose, bounds):
+        self.log.append("update")
+        return super().update_bounds(robot_pose, bounds)
+
+    def on_experience(self, example, experience):
+        self.log.append(f"experience:{example.label}:{len(experience)}")
+
+    def on_bump(self, bump, pose):
+        self.log.append("bump")
+
+    def close(self):
+        self.log.append("close")
+
+
+class _EntryPoint:
+    value = "tests:_Recorder"
+
+    def load(self):
+        return _Recorder
+
+
+def test_every_layer_receives_the_inputs_in_the_documented_order(monkeypatch):
+    import navstack.costmap as costmap_mod
+
+    registry = {**costmap_mod.layer_registry(), "recorder": _EntryPoint()}
+    monkeypatch.setattr(costmap_mod, "layer_registry", lambda: registry)
+    plugins = [{"type": "static"}, {"type": "recorder", "name": "rec"}, {"type": "inflation"}]
+    config = config_from_dict({"costmap": {"plugins": plugins}})
+    _Recorder.log = []
+    nav = Navigator(config=config, occupancy=room())
+    assert nav.consumes_scans  # a layer implements on_scan, so the robot must scan
+    assert _Recorder.log == ["map", "update"]
+    nav.set_goal(GOAL)
+    scan = LaserObservation(angles=np.zeros(1), ranges=np.full(1, np.inf))
+    _Recorder.log = []
+    nav.step(Observation(time=0.0, pose=START, velocity=(0.0, 0.0), scan=scan))
+    assert _Recorder.log == ["pose", "scan", "update"]
+    _Recorder.log = []
+    bump = Bump(time=0.1, point=(START[0] + RADIUS, START[1]), direction=(1.0, 0.0))
+    nav.step(Observation(time=0.1, pose=START, velocity=(0.0, 0.0), scan=scan, bumps=(bump,)))
+    # free examples are not labelled: no layer here consumes experience
+    assert _Recorder.log == ["pose", "scan", "experience:1:1", "bump", "update"]
+    nav.close()
+    assert _Recorder.log[-1] == "close"
 
 
 @pytest.fixture(scope="module")

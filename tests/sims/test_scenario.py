@@ -3,6 +3,7 @@ benchmark, bad input and the ``navstack run`` outputs."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -19,11 +20,13 @@ from matplotlib.path import Path as MplPath
 import sims.scenario as scenario_mod
 from navstack import cli
 from navstack.config import load_config
-from navstack.errors import ScenarioError
+from navstack.errors import NavstackError, ScenarioError
+from navstack.memory import LayerMemory, Memory, load_memory, save_memory
 from navstack.navigator import Navigator, Observation
 from sims.mapping import explore_world
 from sims.robot import RobotSpec
 from sims.scenario import (
+    MemorySpec,
     SamplerSpec,
     load_scenario,
     oracle_map,
@@ -150,7 +153,7 @@ def test_the_baseline_run_records_its_collisions_and_gives_up(baseline_run):
     assert baseline_run.time_s > 0 and baseline_run.path_length_m > 0
 
 
-def test_with_a_persistent_bumper_layer_later_runs_collide_less(fig1, cached_map, tmp_path):
+def test_a_robot_that_remembers_its_bumps_collides_less_in_later_runs(fig1, cached_map, tmp_path):
     spec, base, _, _ = fig1
     result = run_scenario(
         spec, base=base, config=load_config(BUMPER), runs=3, out=tmp_path, progress=False
@@ -158,9 +161,85 @@ def test_with_a_persistent_bumper_layer_later_runs_collide_less(fig1, cached_map
     coll = [r.collisions for r in result.records]
     assert coll[0] > coll[1] and coll[0] > coll[2]
     assert all(r.reached_goal for r in result.records[1:])
-    saved = json.loads((tmp_path / "bumper_layer.json").read_text())
-    assert len(saved["points"]) == sum(coll)  # every bump of every run, written beside them
+    saved = load_memory(tmp_path / "memory.npz").layers["bumper_layer"]
+    assert saved.type == "bumper"
+    assert len(saved.state["points"]) == sum(coll)  # every bump of every run
     assert len(result.records[0].collision_points) == coll[0]
+
+
+def test_without_memory_across_runs_every_run_starts_afresh(fig1, cached_map):
+    spec, base, _, _ = fig1
+    spec = dataclasses.replace(spec, memory=MemorySpec(across_runs=False))
+    result = run_scenario(spec, base=base, config=load_config(BUMPER), runs=2, progress=False)
+    a, b = (r.to_json() for r in result.records)
+    assert a["collisions"] > 0
+    assert {k: v for k, v in a.items() if k not in ("run", "seed")} == {
+        k: v for k, v in b.items() if k not in ("run", "seed")
+    }
+
+
+def test_a_restarted_process_resumes_with_the_bumps_it_remembered(fig1, cached_map, tmp_path):
+    spec, base, _, _ = fig1
+    together = run_scenario(spec, base=base, config=load_config(BUMPER), runs=2, progress=False)
+    first = tmp_path / "first"
+    run_scenario(spec, base=base, config=load_config(BUMPER), runs=1, out=first, progress=False)
+    resumed = dataclasses.replace(spec, memory=MemorySpec(load=str(first / "memory.npz")))
+    (after,) = run_scenario(
+        resumed, base=base, config=load_config(BUMPER), runs=1, progress=False
+    ).records
+    second = together.records[1].to_json()
+    for key in ("collisions", "collision_points", "time_s", "path_length_m", "outcome"):
+        assert after.to_json()[key] == second[key], key
+
+
+def test_memory_of_a_layer_of_another_type_is_refused_by_name(fig1, cached_map, tmp_path):
+    spec, base, _, _ = fig1
+    path = save_memory(
+        tmp_path / "m.npz", Memory({"bumper_layer": LayerMemory("learned", {"resolution": 0.05})})
+    )
+    spec = dataclasses.replace(spec, memory=MemorySpec(load=str(path)))
+    with pytest.raises(NavstackError, match="'bumper_layer' is from a 'learned' layer"):
+        run_scenario(spec, base=base, config=load_config(BUMPER), runs=1, progress=False)
+
+
+def test_a_third_party_layer_gets_scans_and_bumps_and_keeps_them_across_runs(
+    installed_plugin, fig1, cached_map, tmp_path
+):
+    config = tmp_path / "tally.yaml"
+    config.write_text(
+        "costmap:\n  plugins:\n    - {name: static_layer, type: static}\n"
+        "    - {name: bumper_layer, type: bumper}\n    - {name: tally_layer, type: tally}\n"
+        "    - {name: inflation_layer, type: inflation}\n"
+    )
+    spec, base, _, _ = fig1
+    out = tmp_path / "out"
+    result = run_scenario(spec, base=base, config=load_config(config), runs=2, out=out)
+    state = load_memory(out / "memory.npz").layers["tally_layer"].state
+    # one scan per control cycle of both runs: the laser runs because a layer uses it
+    assert state["scans"] == sum(round(r.time_s * spec.control_rate) + 1 for r in result.records)
+    points = [p for r in result.records for p in r.collision_points]
+    assert len(points) > 0
+    np.testing.assert_allclose(state["bumps"], points, atol=1e-4)
+    # and in a new process, through the memory file
+    again = tmp_path / "again"
+    code = cli.main(
+        [
+            "run",
+            str(FIG1),
+            "--config",
+            str(config),
+            "--runs",
+            "1",
+            "--memory",
+            str(out / "memory.npz"),
+            "--out",
+            str(again),
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    later = load_memory(again / "memory.npz").layers["tally_layer"].state
+    assert later["scans"] > state["scans"] and len(later["bumps"]) >= len(points)
 
 
 def test_the_same_scenario_config_and_seed_give_identical_runs_jsonl(fig1, cached_map, tmp_path):

@@ -10,11 +10,13 @@ import torch
 from learning_helpers import seeded_model
 
 import navstack.learning.online as online
+from navstack.errors import CheckpointError
 from navstack.experience import CollisionExample
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.layers.learned import LearnedLayer, LearnedParams
 from navstack.learning.online import OnlineLearner, OnlineParams, experience_patches, fine_tune
 from navstack.learning.segmentation import classify_patches
+from navstack.memory import LayerMemory, Memory, load_memory, save_memory
 
 N = 20
 FAST = OnlineParams(steps=40)
@@ -145,34 +147,73 @@ def test_an_unknown_mode_is_refused():
 def _online_layer(mode: str) -> LearnedLayer:
     params = LearnedParams(online=True, online_mode=mode, online_steps=40, orientations=4)
     layer = LearnedLayer(params, model=seeded_model("dilated_fcn_lenet", N))
-    layer.on_occupancy(room())
+    layer.on_map(room())
     return layer
 
 
+def _show(layer: LearnedLayer, seen: list, example) -> None:
+    """What the navigator does with a new example: store it, then show it to the layer."""
+    seen.append(example)
+    layer.on_experience(example, seen)
+
+
 def test_a_sync_online_layer_swaps_its_model_and_resegments_after_a_bump():
-    layer = _online_layer("sync")
+    layer, seen = _online_layer("sync"), []
     first, probs = layer.model, layer.probabilities.copy()
-    layer.observe(free(0.8, 1.2))
+    _show(layer, seen, free(0.8, 1.2))
     assert layer.model is first and layer.segmentations == 1
-    layer.observe(bump(0.6))
+    _show(layer, seen, bump(0.6))
     assert layer.model is not first and layer.segmentations == 2
-    assert layer.learner.updates == 1 and len(layer.experience) == 2
+    assert layer.learner.updates == 1
     assert not np.array_equal(layer.probabilities, probs, equal_nan=True)
 
 
-def test_a_background_online_layer_swaps_the_model_when_polled():
+def test_a_background_online_layer_swaps_the_model_at_the_next_cycle():
     layer = _online_layer("background")
     first = layer.model
-    layer.observe(bump(0.6))
+    _show(layer, [], bump(0.6))
     layer.learner.wait(timeout=60)
-    assert layer.poll_model() is True
+    layer.on_pose((1.0, 1.0, 0.0), (0.0, 0.0), 1.0)
     assert layer.model is not first and layer.segmentations == 2
     assert layer.poll_model() is False
 
 
 def test_an_offline_layer_ignores_experience():
     layer = LearnedLayer(LearnedParams(orientations=4), model=seeded_model("dilated_fcn_lenet", N))
-    layer.on_occupancy(room())
-    layer.observe(bump(0.6))
-    assert layer.learner is None and layer.experience == [] and layer.poll_model() is False
-    assert layer.segmentations == 1
+    layer.on_map(room())
+    assert not layer.consumes_experience
+    _show(layer, [], bump(0.6))
+    assert layer.learner is None and layer.poll_model() is False
+    assert layer.segmentations == 1 and layer.state() is None
+
+
+def test_an_online_layer_remembers_nothing_until_it_has_learned():
+    layer = _online_layer("sync")
+    assert layer.consumes_experience
+    assert layer.state() is None
+    _show(layer, [], free(0.8, 1.2))
+    assert layer.state() is None
+
+
+def test_the_fine_tuned_network_is_remembered_and_restored_in_a_new_layer(tmp_path):
+    layer = _online_layer("background")
+    _show(layer, [], bump(0.6))
+    state = layer.state()  # waits for the fine-tune and swaps it in first
+    assert layer.segmentations == 2
+    path = save_memory(tmp_path / "m.npz", Memory({"l": LayerMemory("learned", state)}))
+    fresh = _online_layer("sync")
+    fresh.restore(load_memory(path).layers["l"].state)
+    np.testing.assert_array_equal(fresh.probabilities, layer.probabilities)
+    pairs = zip(layer.model.state_dict().items(), fresh.model.state_dict().values(), strict=True)
+    for (name, a), b in pairs:
+        assert torch.equal(a, b), name
+    assert fresh.state() is not None  # a restored network stays the layer's memory
+
+
+def test_a_remembered_network_of_another_shape_is_refused_by_name():
+    layer = _online_layer("sync")
+    _show(layer, [], bump(0.6))
+    state = layer.state()
+    state["weights"]["fc3.weight"] = state["weights"]["fc3.weight"][:1]
+    with pytest.raises(CheckpointError, match="fc3.weight"):
+        _online_layer("sync").restore(state)

@@ -10,7 +10,7 @@ from scipy import ndimage
 
 from navstack.errors import ConfigError
 from navstack.grid import GridInfo
-from navstack.planning.astar import AStarPlanner
+from navstack.planning.dijkstra import DijkstraPlanner
 from navstack.planning.dwa import DwaController, DwaParams
 from navstack.planning.smoother import SmootherParams, VelocitySmoother
 
@@ -49,7 +49,7 @@ def straight_path(x0: float, x1: float, y: float) -> np.ndarray:
 def test_robot_passes_a_doorway_and_reaches_the_goal_without_oscillating(doorway) -> None:
     costs, info = doorway
     goal = (5.0, 3.2)
-    plan = AStarPlanner().plan((costs, info), (1.0, 0.8), goal)
+    plan = DijkstraPlanner().plan((costs, info), (1.0, 0.8), goal)
     assert plan.ok
     ctl = DwaController(robot_radius=RADIUS)
     smoother = VelocitySmoother(params=SmootherParams(rate_hz=10.0))

@@ -1,4 +1,8 @@
-"""A minimal third-party costmap layer: marks the cell at a configured point LETHAL."""
+"""Minimal third-party costmap layers, installed by the tests through the entry points.
+
+``HelloLayer`` marks the cell at a configured point LETHAL; ``TallyLayer`` counts the scans it
+is given and keeps every bump point, and remembers both across runs (its ``state``).
+"""
 
 from __future__ import annotations
 
@@ -27,3 +31,27 @@ class HelloLayer(Layer):
         if master.in_bounds(rc)[0]:
             own[rc[0, 0], rc[0, 1]] = LETHAL_OBSTACLE
         self.combine_into(master, bounds, own)
+
+
+class TallyLayer(Layer):
+    """Counts scans and keeps every bump point; both are its memory."""
+
+    type_name = "tally"
+
+    def __init__(self, params=None, **kwargs) -> None:
+        super().__init__(params, **kwargs)
+        self.scans = 0
+        self.bumps: list[list[float]] = []
+
+    def on_scan(self, pose, scan) -> None:
+        self.scans += 1
+
+    def on_bump(self, bump, pose) -> None:
+        self.bumps.append([float(bump.point[0]), float(bump.point[1])])
+
+    def state(self) -> dict:
+        return {"scans": self.scans, "bumps": np.array(self.bumps).reshape(-1, 2)}
+
+    def restore(self, state: dict) -> None:
+        self.scans = int(state["scans"])
+        self.bumps = np.asarray(state["bumps"]).tolist()
