@@ -457,16 +457,7 @@ class CostLayer(Layer):
     :meth:`touch` what they changed.
     """
 
-    def __init__(
-        self,
-        params: Any = None,
-        *,
-        name: str | None = None,
-        combination: str | None = None,
-        enabled: bool = True,
-    ) -> None:
-        super().__init__(params, name=name, combination=combination, enabled=enabled)
-        self._costs: np.ndarray | None = None
+    _costs: np.ndarray | None = None
 
     @property
     def costs(self) -> np.ndarray | None:
