@@ -36,6 +36,26 @@ def obstacle_cells(world: World, info: GridInfo, robot: RobotSpec = RobotSpec())
     return rasterize(parts, info)
 
 
+def reachable_from(
+    info: GridInfo,
+    obstacles: np.ndarray,
+    point: tuple[float, float],
+    radius: float,
+    *,
+    clearance: float = 0.0,
+) -> np.ndarray:
+    """(rows, cols) bool: cells the centre of a round robot of ``radius`` can reach from the
+    world point ``point``, keeping ``clearance`` metres beyond its radius from every obstacle
+    cell; all False when the point is off the grid or too close to an obstacle."""
+    distance = ndi.distance_transform_edt(~obstacles) * info.resolution
+    cfree = distance > radius + clearance
+    labels, _ = ndi.label(cfree, structure=_EIGHT)
+    r, c = info.world_to_cell(np.array([point]))[0]
+    if not info.in_bounds(np.array([r, c])) or labels[r, c] == 0:
+        return np.zeros(info.shape, dtype=bool)
+    return labels == labels[r, c]
+
+
 def reachable_free(
     world: World,
     info: GridInfo,
@@ -46,29 +66,28 @@ def reachable_free(
 ) -> np.ndarray:
     """(rows, cols) bool: cells the robot centre can reach from the world's free point,
     keeping ``clearance`` metres beyond its radius from every obstacle."""
-    distance = ndi.distance_transform_edt(~obstacles) * info.resolution
-    cfree = distance > robot.radius + clearance
-    labels, _ = ndi.label(cfree, structure=_EIGHT)
-    r, c = info.world_to_cell(np.array([world.free_point]))[0]
-    if not info.in_bounds(np.array([r, c])) or labels[r, c] == 0:
-        return np.zeros(info.shape, dtype=bool)
-    return labels == labels[r, c]
+    return reachable_from(info, obstacles, world.free_point, robot.radius, clearance=clearance)
 
 
-def collision_labels(world: World, info: GridInfo, robot: RobotSpec = RobotSpec()) -> np.ndarray:
-    """(rows, cols) int8 labels COLLISION 1 / FREE 0 / IGNORE -1 by the wavefront rule."""
-    obstacles = obstacle_cells(world, info, robot)
-    seeds = reachable_free(world, info, obstacles, robot)
-    # Wavefront: every obstacle-free cell connected to where the robot can be.
+def wavefront_labels(obstacles: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """(rows, cols) int8 labels by the wavefront rule from an obstacle mask and seed cells:
+    every obstacle-free cell 8-connected to a seed is FREE, the obstacle cells touching that
+    free space (8-connected) are COLLISION, everything else is IGNORE."""
     labels, _ = ndi.label(~obstacles, structure=_EIGHT)
     ids = np.unique(labels[seeds])
     ids = ids[ids > 0]
     free = np.isin(labels, ids)
     border = obstacles & ndi.binary_dilation(free, structure=_EIGHT)
-    out = np.full(info.shape, IGNORE, dtype=np.int8)
+    out = np.full(obstacles.shape, IGNORE, dtype=np.int8)
     out[free] = FREE
     out[border] = COLLISION
     return out
+
+
+def collision_labels(world: World, info: GridInfo, robot: RobotSpec = RobotSpec()) -> np.ndarray:
+    """(rows, cols) int8 labels COLLISION 1 / FREE 0 / IGNORE -1 by the wavefront rule."""
+    obstacles = obstacle_cells(world, info, robot)
+    return wavefront_labels(obstacles, reachable_free(world, info, obstacles, robot))
 
 
 def labels_to_grid(labels: np.ndarray, info: GridInfo) -> OccupancyGrid:
