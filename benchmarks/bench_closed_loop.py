@@ -3,7 +3,7 @@
 For the baseline and the bumper config, drives ``run_once`` on the explored Fig. 1 map and
 prints simulated seconds, wall seconds and the real-time factor (target >= 20x), with a
 breakdown of the wall time: physics (``Simulator.step``), laser, and the navigator's
-``step``, of which costmap updates, global planning (A* and the path-blocked check), the DWA
+``step``, of which costmap updates, global planning (Dijkstra and the path-blocked check), the DWA
 controller and the velocity smoother. The baseline, measured in the same process: the same
 commands replayed open loop in a fresh simulator, i.e. a bare physics-only run of the same
 simulated duration; the ratio says what the navigation stack costs on top of the physics.
@@ -166,7 +166,7 @@ def main() -> None:
             ("laser (Laser.scan)", "laser", wall_k),
             ("navigator (Navigator.step)", "navigator", wall_k),
             ("  costmap update", "costmap", nav),
-            ("  global planner (A*)", "planner", nav),
+            ("  global planner (Dijkstra)", "planner", nav),
             ("  path-blocked check", "path_blocked", nav),
             ("  controller (DWA)", "controller", nav),
             ("  velocity smoother", "smoother", nav),

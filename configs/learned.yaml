@@ -3,7 +3,9 @@
 # The learned layer segments the static map with the collision network at 8 orientations and
 # marks every cell whose collision probability exceeds `threshold` as LETHAL: table tops,
 # chair seats, overhangs and glass the laser never saw. The bumper layer still records every
-# bump, and inflation (always last) spreads cost around both.
+# bump, and inflation (always last) spreads cost around both. Bumper marks and a fine-tuned
+# network are the robot's memory: a scenario carries them from run to run unless its
+# `memory: {across_runs: false}` (or `layers: [...]`) says otherwise.
 # Layout and keys as in configs/baseline.yaml.
 
 costmap:

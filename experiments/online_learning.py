@@ -31,11 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from navstack.config import load_config
-from navstack.experience import ExperienceStore
 from navstack.layers.learned import BUNDLED_MODEL, LearnedLayer
 from navstack.learning.checkpoint import load_checkpoint
 from navstack.learning.segmentation import segment_map
-from sims.evaluation import score_map
+from sims.evaluation import map_metrics
 from sims.ground_truth import collision_labels
 from sims.mapping import explore_world
 from sims.robot import RobotSpec
@@ -47,7 +46,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def world_ap(model, grid, gt) -> dict[str, float]:
     """The network's precision, recall and AP on this world's ground truth."""
-    return score_map(segment_map(grid, model, float(grid.info.resolution)).data, gt)
+    return map_metrics(segment_map(grid, model, float(grid.info.resolution)).data, gt)
 
 
 def with_online(config, online: bool, model_dir: str):
@@ -65,7 +64,6 @@ def with_online(config, online: bool, model_dir: str):
 
 def series(world, grid, gt, config, pairs, *, label: str) -> list[dict]:
     robot = RobotSpec()
-    experience = ExperienceStore()
     memory = None
     rows = []
     for i, (start, goal) in enumerate(pairs):
@@ -80,10 +78,10 @@ def series(world, grid, gt, config, pairs, *, label: str) -> list[dict]:
             run=i,
             time_limit=90.0,
             memory=memory,
-            experience=experience,
         )
         layer = next(la for la in nav.costmap.layers if isinstance(la, LearnedLayer))
-        # What carries over is what the network learned, not the bumper layer's marks.
+        # What carries over is what the network learned and the experience it learned from,
+        # not the bumper layer's marks.
         memory = nav.snapshot().only([layer.name])
         metrics = world_ap(layer.model, grid, gt)
         nav.close()

@@ -202,28 +202,35 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from navstack.grid import OccupancyGrid
     from navstack.layers.learned import BUNDLED_MODEL
     from navstack.learning.checkpoint import load_checkpoint
-    from navstack.learning.segmentation import segment_map
+    from navstack.learning.scoring import score_map
     from navstack.mapio import load_map, save_map
 
     grid = load_map(args.map)
     model, cfg = load_checkpoint(args.model or BUNDLED_MODEL)
-    seg = segment_map(grid, model, cfg.resolution, orientations=args.orientations)
+    scores = score_map(
+        grid,
+        model,
+        cfg.resolution,
+        calibration=cfg.calibration,
+        orientations=args.orientations,
+        raw=args.raw,
+    )
     out = Path(args.out)
     if out.suffix not in (".yaml", ".yml"):
         out = out.with_suffix(".yaml")
     out.parent.mkdir(parents=True, exist_ok=True)
     save_map(
-        OccupancyGrid(info=grid.info, data=seg.data, occupied_thresh=1.0, free_thresh=0.0),
+        OccupancyGrid(info=grid.info, data=scores, occupied_thresh=1.0, free_thresh=0.0),
         out,
         mode="scale",
         image_format="png",
     )
-    np.save(out.with_suffix(".npy"), seg.data.astype(np.float32))
-    _heatmap(grid, seg.data, out.with_suffix(".heatmap.png"))
-    known = ~np.isnan(seg.data)
+    np.save(out.with_suffix(".npy"), scores)
+    _heatmap(grid, scores, out.with_suffix(".heatmap.png"))
+    known = ~np.isnan(scores)
     print(
-        f"{args.map}: {int((seg.data[known] > 0.5).sum())} of {int(known.sum())} known cells "
-        f"predicted in collision; wrote {out}, {out.with_suffix('.npy')}, "
+        f"{args.map}: {int((scores[known] > 0.5).sum())} of {int(known.sum())} known cells "
+        f"scored above 0.5; wrote {out}, {out.with_suffix('.npy')}, "
         f"{out.with_suffix('.heatmap.png')}"
     )
     return 0
@@ -270,36 +277,52 @@ def _add_segment(sub) -> None:
         help="segment a ROS map into collision probabilities with a collision network",
         description="Pad, run the network at K orientations, rotate back, take the per-cell "
         "max; unknown cells stay unknown. A map at another resolution than the model's is "
-        "resampled to it and back. Writes OUT.yaml/.png (scale mode), OUT.npy (float32, NaN "
-        "= unknown, indexed like the map's grid) and OUT.heatmap.png.",
+        "resampled to it and back. The score written is the one the learned layer uses: the "
+        "network's probability, calibrated by the checkpoint, and 1 on the map's occupied "
+        "cells (--raw: the network's own probability). Writes OUT.yaml/.png (scale mode), "
+        "OUT.npy (float32, NaN = unknown, indexed like the map's grid) and OUT.heatmap.png.",
     )
     p.add_argument("map", help="ROS map yaml")
     p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
     p.add_argument("--out", required=True, help="output yaml path")
     p.add_argument("--orientations", type=positive_int, default=8)
+    p.add_argument(
+        "--raw", action="store_true", help="the network's probability, uncalibrated and unfused"
+    )
     p.set_defaults(handler=_cmd_segment)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
+    from navstack.config import load_config
     from navstack.layers.learned import BUNDLED_MODEL
     from navstack.learning.checkpoint import load_checkpoint
-    from sims.evaluation import evaluate_split, format_scores
+    from sims.evaluation import evaluate_cases, evaluate_split, file_case, format_scores
 
-    model, cfg = load_checkpoint(args.model or BUNDLED_MODEL)
-    result = evaluate_split(
-        model,
-        args.split,
-        resolution=cfg.resolution,
-        orientations=args.orientations,
-        dtype="bf16" if args.bf16 else "float32",
-        progress=not args.quiet,
-    )
+    model = args.model or BUNDLED_MODEL
+    _, cfg = load_checkpoint(model)  # a broken checkpoint fails here, in one line
+    config = load_config(args.config) if args.config else None
+    if args.map or args.truth:
+        if not (args.map and args.truth):
+            raise NavstackError("evaluate: give both --map and --truth (or neither, for --split)")
+        case = file_case(args.map, args.truth, args.hidden)
+        result = evaluate_cases(
+            [case], model, config=config, label=case.name, progress=not args.quiet
+        )
+    else:
+        result = evaluate_split(
+            model,
+            args.split,
+            config=config,
+            resolution=cfg.resolution,
+            progress=not args.quiet,
+        )
     print(format_scores(result))
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+        from navstack.fileio import atomic_write
+
+        atomic_write(Path(args.out), json.dumps(result, indent=1) + "\n")
         print(f"wrote {args.out}")
     return 0
 
@@ -307,14 +330,21 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _add_evaluate(sub) -> None:
     p = sub.add_parser(
         "evaluate",
-        help="precision, recall and AP of a model's segmentation on a world split",
-        description="Pixel-wise precision and recall at 0.5 and average precision over the "
-        "valid cells of every world in the split, for the model and for occupancy only.",
+        help="how good a collision model is: Table I metrics, calibration, floor forbidden",
+        description="Run the model as the learned costmap layer of --config (default: static, "
+        "learned, inflation) on every world of --split (maps explored as `navstack world` "
+        "does), or on one ROS --map with its --truth map (COLLISION occupied, FREE free, "
+        "IGNORE unknown; --hidden: the collidable cells the laser cannot see). Prints, for "
+        "occupancy only, the network's own probability and the learned layer's score: "
+        "precision and recall at 0.5 and at the layer's threshold, AP, calibration error and "
+        "recall of hidden cells; and the share of truly reachable floor each costmap forbids.",
     )
     p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
+    p.add_argument("--config", help="stack config whose learned layer settings to use")
     p.add_argument("--split", default="test", choices=["train", "val", "test", "new"])
-    p.add_argument("--orientations", type=positive_int, default=8)
-    p.add_argument("--bf16", action="store_true", help="segment under bf16 autocast")
+    p.add_argument("--map", help="a ROS map yaml to evaluate on instead of a split")
+    p.add_argument("--truth", help="its ground-truth collision map yaml")
+    p.add_argument("--hidden", help="optional: a map yaml of the cells hidden from the laser")
     p.add_argument("--out", help="also write the metrics as JSON")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(handler=_cmd_evaluate)

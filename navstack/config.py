@@ -11,7 +11,7 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from navstack.behavior import BehaviorParams
 from navstack.costmap import COMBINATIONS, Combination, LayeredCostmap, create_layer, layer_class
@@ -143,6 +143,11 @@ class StackConfig:
     controller: DwaParams = field(default_factory=DwaParams)
     smoother: SmootherParams = field(default_factory=SmootherParams)
     behavior: BehaviorParams = field(default_factory=BehaviorParams)
+    #: Keys of earlier versions and where they went (answered instead of "unknown key").
+    moved_keys: ClassVar[dict[str, str]] = {
+        "bumper_persist_across_runs": "whether memory persists across runs is the "
+        "scenario's setting now: memory: {across_runs: true|false}"
+    }
 
     def __post_init__(self) -> None:
         # One control loop: the smoother steps (and the back-up is sampled) once per cycle.

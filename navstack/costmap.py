@@ -303,13 +303,14 @@ class Layer:
       :meth:`on_map` with the static map, and again whenever the map is replaced;
     - each control cycle, in this order:
 
-      1. :meth:`on_pose`: the robot's pose, velocity and the time (swap in a new model, clear
-         what the body swept);
+      1. :meth:`on_pose`: the robot's pose, velocity and the time (the learned layer swaps in
+         a fine-tuned model here; a layer could also clear what the body has swept);
       2. :meth:`on_scan`: the laser scan, when there is one;
       3. the costmap update, at ``update_frequency``: :meth:`update_bounds` on every enabled
          layer, then :meth:`update_costs`;
       4. the behaviour tree, on a bump: :meth:`on_experience` with the bump's collision
-         example, then :meth:`on_bump`, then at once a costmap update; while driving without
+         example, then :meth:`on_bump`, then at once a costmap update when some layer
+         :attr:`consumes_bumps`; while driving without
          a bump, :meth:`on_experience` with each free example (labelled only when some layer
          :attr:`consumes_experience`);
 
@@ -346,6 +347,11 @@ class Layer:
                 f"{type(self).__name__} params must be {self.Params.__name__}, "
                 f"got {type(params).__name__}"
             )
+        if combination is not None and self.runs_last:
+            raise ConfigError(
+                f"{name or self.type_name}: a layer that runs last ({type(self).__name__}) "
+                "reads the combined costs and has no combination method"
+            )
         combination = combination or self.default_combination
         if combination not in COMBINATIONS:
             raise ConfigError(
@@ -378,6 +384,11 @@ class Layer:
     def consumes_scans(self) -> bool:
         """Whether this layer uses laser scans (a robot may skip scanning when none does)."""
         return type(self).on_scan is not Layer.on_scan
+
+    @property
+    def consumes_bumps(self) -> bool:
+        """Whether this layer uses bumps (the costmap is updated at once after one)."""
+        return type(self).on_bump is not Layer.on_bump
 
     @property
     def consumes_experience(self) -> bool:
@@ -478,7 +489,7 @@ class LayeredCostmap:
 
     Layers combine in the given order, except that ``runs_last`` layers (inflation) go after all
     others. ``robot_radius`` (metres) gives the inscribed radius the inflation layer uses.
-    ``occupancy`` (or the map of a static layer built with one) sets the map and its grid.
+    ``occupancy`` sets the map and its grid.
     """
 
     def __init__(
@@ -565,16 +576,12 @@ class LayeredCostmap:
             layer.on_map(grid)
         self._full = True
 
-    def clear(self, names: Sequence[str] | None = None) -> None:
-        """Recovery clearing (Nav2 ``clear_entirely``): :meth:`Layer.reset` the named layers,
-        by default every :attr:`Layer.clearable` one. Memory (bumper marks) is not clearable."""
-        targets = (
-            [layer for layer in self._layers if layer.clearable]
-            if names is None
-            else [self.layer(n) for n in names]
-        )
-        for layer in targets:
-            layer.reset()
+    def clear(self) -> None:
+        """Recovery clearing (Nav2 ``clear_entirely``): :meth:`Layer.reset` every
+        :attr:`Layer.clearable` layer. Memory (bumper marks) is not clearable."""
+        for layer in self._layers:
+            if layer.clearable:
+                layer.reset()
 
     def close(self) -> None:
         """Close every layer (:meth:`Layer.close`)."""

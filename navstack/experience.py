@@ -109,14 +109,25 @@ class FreeLabeller:
 
 
 class ExperienceStore:
-    """Collision examples in memory and, when given a path, appended to a JSON-lines file."""
+    """Collision examples in memory and, when given a path, appended to a JSON-lines file.
 
-    def __init__(self, path: str | Path | None = None) -> None:
+    A file that exists is appended to; with ``load`` its examples are also read into memory
+    (a robot reopening its own store), without it memory starts empty (a new run logging to
+    the same file, given its earlier experience through :meth:`recall` if at all).
+    """
+
+    def __init__(self, path: str | Path | None = None, *, load: bool = True) -> None:
         self.path = Path(path) if path is not None else None
         self.examples: list[CollisionExample] = []
         if self.path is not None and self.path.exists():
-            self.examples = read_examples(self.path)
+            if load:
+                self.examples = read_examples(self.path)
             _drop_torn_tail(self.path)
+
+    def recall(self, examples) -> None:
+        """Take back examples remembered from before (already logged): kept in memory, ahead
+        of the new ones, and not written again."""
+        self.examples[:0] = list(examples)
 
     def add(self, example: CollisionExample) -> None:
         """Keep ``example``; with a file, it is on disk before this returns."""

@@ -12,6 +12,7 @@ without pickle.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from navstack.errors import NavstackError
+from navstack.experience import CollisionExample
 from navstack.fileio import atomic_write
 
 FORMAT = "navstack.memory/1"
@@ -41,17 +43,19 @@ class LayerMemory:
 
 @dataclass(frozen=True)
 class Memory:
-    """What a robot remembers, by layer name."""
+    """What a robot remembers: each layer's memory by layer name, and its experience (the
+    labelled examples the learning layers learn from)."""
 
     layers: dict[str, LayerMemory] = field(default_factory=dict)
+    experience: tuple[CollisionExample, ...] = ()
 
     def __bool__(self) -> bool:
-        return bool(self.layers)
+        return bool(self.layers) or bool(self.experience)
 
     def only(self, names: Iterable[str]) -> Memory:
-        """The memory of the named layers alone."""
+        """The memory of the named layers alone (the experience is kept)."""
         keep = set(names)
-        return Memory({k: v for k, v in self.layers.items() if k in keep})
+        return Memory({k: v for k, v in self.layers.items() if k in keep}, self.experience)
 
 
 def _encode(value: Any, arrays: dict[str, np.ndarray], where: str) -> Any:
@@ -100,7 +104,9 @@ def save_memory(path: str | Path, memory: Memory) -> Path:
         name: {"type": m.type, "state": _encode(m.state, arrays, name)}
         for name, m in memory.layers.items()
     }
-    doc = json.dumps({"format": FORMAT, "layers": layers}, sort_keys=True).encode("utf-8")
+    experience = [dataclasses.asdict(e) for e in memory.experience]
+    doc = {"format": FORMAT, "layers": layers, "experience": experience}
+    doc = json.dumps(doc, sort_keys=True).encode("utf-8")
     buf = io.BytesIO()
     np.savez(buf, **{_DOC: np.frombuffer(doc, dtype=np.uint8)}, **arrays)
     atomic_write(path, buf.getvalue())
@@ -110,6 +116,8 @@ def save_memory(path: str | Path, memory: Memory) -> Path:
 def load_memory(path: str | Path) -> Memory:
     """The memory saved at ``path``; NavstackError naming the file when it is not one."""
     path = Path(path)
+    if path.exists() and not zipfile.is_zipfile(path):
+        raise NavstackError(f"{path}: not a navstack memory file (not an .npz archive)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
@@ -129,9 +137,27 @@ def load_memory(path: str | Path) -> Memory:
             if not isinstance(entry.get("type"), str) or not isinstance(entry.get("state"), dict):
                 raise ValueError(f"layer {name!r} needs a 'type' and a 'state' mapping")
             layers[name] = LayerMemory(entry["type"], _decode(entry["state"], arrays, str(path)))
+        experience = tuple(_example(e) for e in doc.get("experience", []))
     except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as exc:
         raise NavstackError(f"{path}: not a navstack memory file ({exc})") from None
-    return Memory(layers)
+    return Memory(layers, experience)
+
+
+def _example(d: dict) -> CollisionExample:
+    example = CollisionExample(
+        time=float(d["time"]),
+        pose=tuple(float(v) for v in d["pose"]),
+        point=tuple(float(v) for v in d["point"]),
+        direction=tuple(float(v) for v in d["direction"]),
+        label=int(d["label"]),
+        world=str(d["world"]),
+    )
+    values = (example.time, *example.pose, *example.point, *example.direction)
+    if len(example.pose) != 3 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"experience example {d!r} is not finite (x, y, theta) data")
+    if example.label not in (0, 1):
+        raise ValueError(f"experience label must be 0 or 1, got {example.label}")
+    return example
 
 
 __all__ = ["FORMAT", "LayerMemory", "Memory", "load_memory", "save_memory"]

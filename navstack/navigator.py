@@ -150,33 +150,38 @@ class Navigator:
         return Command(float(v), float(w))
 
     def snapshot(self) -> Memory:
-        """What every layer remembers now (waiting for any learning in progress)."""
+        """What the robot remembers now: every layer's memory (waiting for any learning in
+        progress) and its experience."""
         layers = {}
         for layer in self.costmap.layers:
             state = layer.state()
             if state is not None:
                 layers[layer.name] = LayerMemory(layer.type_name, state)
-        return Memory(layers)
+        return Memory(layers, tuple(self.experience.examples))
 
-    def restore(self, memory: Memory) -> None:
-        """Give each layer back its memory (by name; a layer absent here is skipped) and bring
-        the costmap up to date. NavstackError when a name belongs to another type of layer or a
-        state does not fit."""
+    def restore(self, memory: Memory, *, source: str = "memory") -> None:
+        """Give each layer back its memory (by name; a layer absent here is skipped), the
+        experience back to the store, and bring the costmap up to date. NavstackError naming
+        ``source`` and the layer when a name belongs to another type of layer or a state does
+        not fit."""
         restored = False
         for layer in self.costmap.layers:
             entry = memory.layers.get(layer.name)
             if entry is None:
                 continue
+            where = f"{source}: layer {layer.name!r}"
             if entry.type != layer.type_name:
                 raise NavstackError(
-                    f"memory of layer {layer.name!r} is from a {entry.type!r} layer, "
-                    f"this one is {layer.type_name!r}"
+                    f"{where} is from a {entry.type!r} layer, this one is {layer.type_name!r}"
                 )
             try:
                 layer.restore(entry.state)
             except (ValueError, TypeError, KeyError) as exc:
-                raise NavstackError(f"memory of layer {layer.name!r}: {exc}") from None
+                raise NavstackError(f"{where}: {exc}") from None
+            except NavstackError as exc:
+                raise NavstackError(f"{where}: {exc}") from None
             restored = True
+        self.experience.recall(memory.experience)
         if restored:
             self.costmap.update(self.pose)
 
@@ -211,9 +216,6 @@ class Navigator:
     def stop(self) -> None:
         self._cmd = (0.0, 0.0, True)
 
-    def command_zero(self) -> None:
-        self._cmd = (0.0, 0.0, True)
-
     def record_collisions(self) -> list[Bump]:
         bumps, self._pending = self._pending, []
         for b in bumps:
@@ -224,10 +226,11 @@ class Navigator:
         return bumps
 
     def mark_bumper(self) -> None:
+        layers = [layer for layer in self.costmap.layers if layer.consumes_bumps]
         for b in self._recorded:
-            for layer in self.costmap.layers:
+            for layer in layers:
                 layer.on_bump(b, self.pose)
-        if self._update_costmap():
+        if layers and self._update_costmap():
             self._last_costmap_update = self.now
         self._cmd = (0.0, 0.0, True)
 

@@ -79,7 +79,8 @@ def from_dict(cls: type[T], data: Any, *, path: str = "", source: str = "<config
 
     Handles nested dataclasses, tuples and lists, Optional and unions, Literal, bool, int, float
     (an int is accepted for a float, a bool is never an int) and str. A dataclass may define a
-    classmethod ``from_config(data, *, path, source)`` to parse itself (plugins do).
+    classmethod ``from_config(data, *, path, source)`` to parse itself (plugins do), and a
+    ClassVar ``moved_keys`` ({old key: where it went}) to answer keys it no longer has.
     """
     custom = cls.__dict__.get("from_config")
     if custom is not None:
@@ -91,7 +92,11 @@ def from_dict(cls: type[T], data: Any, *, path: str = "", source: str = "<config
     hints = typing.get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls) if f.init]
     valid = [f.name for f in fields]
+    moved = getattr(cls, "moved_keys", {})
     for key in data:
+        if key in moved:
+            where = locate(source, join_path(path, str(key)))
+            raise ConfigError(f"{where}: no longer a key here ({moved[key]})")
         if key not in valid:
             raise unknown_key_error(key, valid, path, source)
     kwargs: dict[str, Any] = {}

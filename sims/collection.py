@@ -32,11 +32,14 @@ from navstack.learning.dataset import (
     MAP_NAME,
     TABLE_CSV,
     TABLE_NPZ,
+    TRUTH_NAME,
     npz_bytes,
     write_dataset,
 )
+from navstack.learning.metrics import truth_to_grid
 from navstack.mapio import save_map
 from sims.driving import CollectionParams, WorldExamples, collect_world
+from sims.ground_truth import collision_labels
 from sims.mapping import explore_world
 from sims.worlds import generate_world, split_worlds
 
@@ -90,6 +93,10 @@ def _run_job(job: _Job) -> _Result:
         params=job.params.exploration,
     )
     save_map(grid, wdir / MAP_NAME)
+    save_map(
+        truth_to_grid(collision_labels(world, grid.info, job.params.robot), grid.info),
+        wdir / TRUTH_NAME,
+    )
     ex = collect_world(world, job.examples, np.random.default_rng(job.seed), job.params)
     part = npz_bytes(
         {
@@ -123,7 +130,7 @@ def _load_part(job: _Job) -> _Result | None:
     except (OSError, KeyError, ValueError, EOFError):
         return None
     wdir = out / name
-    if not all((wdir / f).is_file() for f in (WORLD_FILE, MAP_NAME, "occupancy.pgm")):
+    if not all((wdir / f).is_file() for f in (WORLD_FILE, MAP_NAME, "occupancy.pgm", TRUTH_NAME)):
         return None
     return _Result(job.index, name, job.category, job.world_seed, ex)
 
@@ -302,6 +309,7 @@ def _finish_dataset(
             "category": r.category,
             "seed": r.world_seed,
             "world": f"{r.name}/{WORLD_FILE}",
+            "truth": f"{r.name}/{TRUTH_NAME}",
             "drives": r.examples.drives,
             "timeouts": r.examples.timeouts,
             "driving_time_s": round(r.examples.driving_time, 3),

@@ -56,7 +56,7 @@ def run_demo(
             control_rate=spec.control_rate,
         )
         learned = [layer for layer in nav.costmap.layers if isinstance(layer, LearnedLayer)]
-        probs = learned[0].probabilities if learned else None
+        probs = learned[0].scores if learned else None
         nav.close()
         results[path.stem] = (rec, probs)
     head = f"{'config':<10} {'outcome':<9} {'reason':<22} {'collisions':>10} {'time_s':>7}"

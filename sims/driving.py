@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navstack.errors import ConfigError, NavstackError
+from navstack.errors import ConfigError, FieldError, NavstackError
 from navstack.experience import FREE_SAMPLE_PERIOD, free_points
 from sims.mapping import ExplorationParams
 from sims.physics import COLLISION_QUERY_FILTER, Simulator
@@ -40,6 +40,16 @@ class CollectionParams:
     time_cap: float = 20.0  # s of driving without a bump before teleporting again
     start_margin: float = 0.01  # m of clearance around the footprint at teleport poses
     resolution: float = 0.05  # m per map cell
+    #: Harder free examples, beyond the paper's labels (0 = the paper's alone). Per bump:
+    #: the impact point as it was ``approach_range`` metres earlier on the drive, oriented like
+    #: the bump: the obstacle just ahead, not yet touched.
+    approach_free: int = 0
+    approach_range: tuple[float, float] = (0.02, 0.3)
+    #: Per sample period: points on the front half of the robot's shell, oriented outwards
+    #: (as a bump at that point would be), kept when at least ``shell_clearance`` metres clear
+    #: of every obstacle: drives that graze furniture without touching it.
+    shell_free: int = 0
+    shell_clearance: float = 0.01
     exploration: ExplorationParams = field(default_factory=ExplorationParams)
     robot: RobotSpec = field(default_factory=RobotSpec)
 
@@ -47,9 +57,18 @@ class CollectionParams:
         for key in ("sample_period", "time_cap", "resolution"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"collect.{key} must be a positive number, got {v!r}")
+                raise FieldError(key, f"must be a positive number, got {v!r}")
         if not self.start_margin >= 0:
-            raise ConfigError(f"collect.start_margin must be >= 0, got {self.start_margin!r}")
+            raise FieldError("start_margin", f"must be >= 0, got {self.start_margin!r}")
+        for key in ("approach_free", "shell_free"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise FieldError(key, f"must be an int >= 0, got {v!r}")
+        lo, hi = self.approach_range
+        if not (0 < lo <= hi and math.isfinite(hi)):
+            raise FieldError("approach_range", f"must be 0 < lo <= hi, got {(lo, hi)!r}")
+        if not (math.isfinite(self.shell_clearance) and self.shell_clearance >= 0):
+            raise FieldError("shell_clearance", f"must be >= 0, got {self.shell_clearance!r}")
         if not (self.robot.max_v > 0 and self.robot.max_acc > 0):
             raise ConfigError("collect: robot max_v and max_acc must be > 0")
 
@@ -95,6 +114,12 @@ class StraightDriver:
         self.sim = sim
         self.radius = sim.robot.radius
         self._part_of = {shape: part.name for shape, part in sim._part_of.items()}
+
+    def clearance(self, x: float, y: float, limit: float) -> float:
+        """Distance (m) from (x, y) to the nearest robot-collidable part, up to ``limit``
+        (``limit`` when none is nearer; negative inside a part)."""
+        hit = self.sim.space.point_query_nearest((x, y), limit, COLLISION_QUERY_FILTER)
+        return limit if hit is None else float(hit.distance)
 
     def cast(self, x: float, y: float, theta: float, max_distance: float) -> Contact | None:
         """First contact of the robot disc driven from (x, y) along ``theta``, or None."""
@@ -142,9 +167,9 @@ def collect_world(
 ) -> WorldExamples:
     """Teleport and drive in ``world`` until ``examples`` examples are labelled.
 
-    Examples come in drive order: each drive's free pairs (front point, footprint point) at
-    1, 2, ... sample periods, then its bump. The last drive is cut to give exactly
-    ``examples``.
+    Examples come in drive order: each drive's free pairs (front point, footprint point, then
+    any ``shell_free`` grazing points) at 1, 2, ... sample periods, then any ``approach_free``
+    examples and its bump. The last drive is cut to give exactly ``examples``.
     """
     robot = params.robot
     sim = Simulator(world=world, robot=robot)
@@ -184,10 +209,23 @@ def collect_world(
             front, inside = free_points(x + c * d, y + s * d, theta, r, rng)
             poses += [(*front, theta), (*inside, theta)]
             labels += [0, 0]
+            for _ in range(params.shell_free):
+                phi = theta + float(rng.uniform(-math.pi / 2, math.pi / 2))
+                px, py = x + c * d + r * math.cos(phi), y + s * d + r * math.sin(phi)
+                if driver.clearance(px, py, params.shell_clearance) >= params.shell_clearance:
+                    poses.append((px, py, phi))
+                    labels.append(0)
             k += 1
         if contact is not None:
             px, py = contact.point
-            poses.append((px, py, math.atan2(contact.direction[1], contact.direction[0])))
+            bump_theta = math.atan2(contact.direction[1], contact.direction[0])
+            lo, hi = params.approach_range
+            for _ in range(params.approach_free):
+                back = float(rng.uniform(lo, hi))
+                if back < contact.distance:  # the robot was there on this drive
+                    poses.append((px - c * back, py - s * back, bump_theta))
+                    labels.append(0)
+            poses.append((px, py, bump_theta))
             labels.append(1)
     return WorldExamples(
         poses=np.asarray(poses[:examples], dtype=np.float64).reshape(-1, 3),

@@ -1,6 +1,8 @@
 """The learned-collision layer: the static map segmented by the collision network.
 
-Cells whose predicted collision probability exceeds ``threshold`` become LETHAL, so the
+The layer's score of a cell (:func:`navstack.learning.scoring.layer_scores`) is the network's
+collision probability, calibrated by the checkpoint's calibration when it has one, and 1
+where the map is occupied. Cells whose score exceeds ``threshold`` become LETHAL, so the
 planner treats a table top it has never seen like the legs it has. With ``graded``, cells
 below the threshold get a proportional cost, so paths also keep away from likely collisions.
 Cells unknown in the map have no opinion (NO_INFORMATION), so unknown stays unknown.
@@ -40,6 +42,8 @@ from navstack.errors import FieldError
 from navstack.experience import CollisionExample
 from navstack.geometry import Pose
 from navstack.grid import GridInfo, OccupancyGrid
+from navstack.learning.calibration import Calibration
+from navstack.learning.scoring import layer_scores
 
 if TYPE_CHECKING:
     import torch
@@ -111,11 +115,15 @@ class LearnedLayer(CostLayer):
         self._lock = threading.Lock()
         self._model = model
         self._model_resolution = 0.05
+        self._calibration: Calibration | None = None
         #: True once the network differs from the configured checkpoint (fine-tuned/restored).
         self._adapted = False
         self._grid: OccupancyGrid | None = None
         self._trinary: np.ndarray | None = None
+        #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
+        #: (rows, cols) float32 scores the costs come from: calibrated, fused with the map.
+        self.scores: np.ndarray | None = None
         self.segmentations = 0
         self._learner = None
         if self.params.online:
@@ -185,11 +193,12 @@ class LearnedLayer(CostLayer):
             resolution = float(state["resolution"])
         except (KeyError, TypeError, ValueError):
             raise ValueError("learned memory needs a 'resolution'") from None
-        self.set_model(model_from_state(state), resolution=resolution)
+        self.set_model(model_from_state(state, source=self.name), resolution=resolution)
         self._adapted = True
 
     def close(self) -> None:
-        """Let a fine-tune in progress finish (its result is dropped)."""
+        """Wait for a fine-tune in progress to finish (a result not yet swapped in is not
+        used any more)."""
         if self._learner is not None:
             self._learner.wait()
 
@@ -202,7 +211,8 @@ class LearnedLayer(CostLayer):
 
             path = Path(self.params.model) if self.params.model else BUNDLED_MODEL
             self._model, cfg = load_checkpoint(path)
-            self._model_resolution = float(getattr(cfg, "resolution", 0.05) or 0.05)
+            self._model_resolution = float(cfg.resolution)
+            self._calibration = cfg.calibration
         return self._model
 
     def set_model(self, model, *, resolution: float | None = None) -> None:
@@ -278,8 +288,9 @@ class LearnedLayer(CostLayer):
 
     def _set_probabilities(self, probs: np.ndarray, win: CellWindow | None) -> None:
         self.probabilities = probs.astype(np.float32)
+        self.scores = layer_scores(self.probabilities, self._trinary, self._calibration)
         self._costs = probability_to_costs(
-            self.probabilities, self.params.threshold, graded=self.params.graded
+            self.scores, self.params.threshold, graded=self.params.graded
         )
         self.segmentations += 1
         info = self._grid.info

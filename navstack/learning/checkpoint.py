@@ -31,6 +31,7 @@ import yaml
 
 from navstack.errors import CheckpointError, ConfigError
 from navstack.fileio import atomic_write
+from navstack.learning.calibration import Calibration
 from navstack.learning.models import (
     MODEL_TYPES,
     CollisionNet,
@@ -45,7 +46,7 @@ WEIGHTS_FILE = "model.pkl"
 DEFAULT_RESOLUTION = 0.05
 
 _REQUIRED = ("input_size", "model_type")
-_KNOWN = (*_REQUIRED, "resolution")
+_KNOWN = (*_REQUIRED, "resolution", "calibration")
 
 
 @dataclass(frozen=True)
@@ -53,14 +54,16 @@ class ModelConfig:
     """What ``config.yml`` says about the network.
 
     input_size: receptive field n in cells; model_type: canonical name (models.MODEL_TYPES);
-    resolution: metres per cell the model expects; extra: every other key of config.yml
-    (training settings, metrics), kept verbatim.
+    resolution: metres per cell the model expects; calibration: the map from the network's
+    output to a calibrated collision probability (None: use the output as it is); extra:
+    every other key of config.yml (training settings, metrics), kept verbatim.
     """
 
     input_size: int
     model_type: str
     resolution: float = DEFAULT_RESOLUTION
     extra: Mapping[str, Any] = field(default_factory=dict)
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "input_size", check_input_size(self.input_size))
@@ -73,10 +76,15 @@ class ModelConfig:
 
     @classmethod
     def of_model(
-        cls, model: CollisionNet, *, resolution: float = DEFAULT_RESOLUTION, **extra: Any
+        cls,
+        model: CollisionNet,
+        *,
+        resolution: float = DEFAULT_RESOLUTION,
+        calibration: Calibration | None = None,
+        **extra: Any,
     ) -> ModelConfig:
         """The config describing ``model``."""
-        return cls(model.input_size, model.model_type, resolution, extra)
+        return cls(model.input_size, model.model_type, resolution, extra, calibration)
 
     def to_yaml_dict(self) -> dict[str, Any]:
         """The content of config.yml (known keys first, then ``extra`` as plain YAML data)."""
@@ -85,6 +93,8 @@ class ModelConfig:
             "model_type": self.model_type,
             "resolution": self.resolution,
         }
+        if self.calibration is not None:
+            doc["calibration"] = self.calibration.to_dict()
         for k, v in self.extra.items():
             if k not in doc:
                 doc[str(k)] = _plain(v)
@@ -137,8 +147,14 @@ def _read_config(path: Path) -> ModelConfig:
         canonical_model_type(doc["model_type"])
     except ConfigError as e:
         raise _err(path, f"'model_type': {str(e).removeprefix('model_type: ')}") from None
+    calibration = None
+    if doc.get("calibration") is not None:
+        try:
+            calibration = Calibration.from_dict(doc["calibration"])
+        except ConfigError as e:
+            raise _err(path, f"'calibration': {str(e).removeprefix('calibration: ')}") from None
     try:
-        return ModelConfig(doc["input_size"], doc["model_type"], resolution, extra)
+        return ModelConfig(doc["input_size"], doc["model_type"], resolution, extra, calibration)
     except ConfigError as e:
         raise _err(path, f"'resolution': {e}") from None
 

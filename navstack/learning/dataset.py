@@ -7,6 +7,9 @@ On disk a dataset is a directory (format ``navstack.collision_dataset/1``)::
     examples.npz             cache of the same table for fast loading (used only when its
                              ``csv_sha256`` matches the CSV's bytes; otherwise ignored)
     <world>/occupancy.yaml   the world's map in ROS map_server format (+ .pgm)
+    <world>/collision.yaml   optional: its ground-truth collision map (COLLISION occupied,
+                             FREE free, IGNORE unknown), named by the world's ``truth`` key;
+                             collected datasets have it, training validates on it
     <world>/world.json       the simulated world (collected datasets only; not read here)
 
 A row is a map pose ``(x, y, theta)`` in metres/radians in the world's map frame and a label,
@@ -38,6 +41,7 @@ import numpy as np
 from navstack.errors import NavstackError
 from navstack.fileio import atomic_write
 from navstack.grid import OccupancyGrid
+from navstack.learning.metrics import grid_to_truth
 from navstack.mapio import load_map, save_map
 
 FORMAT = "navstack.collision_dataset/1"
@@ -45,6 +49,8 @@ MANIFEST = "manifest.json"
 TABLE_CSV = "examples.csv"
 TABLE_NPZ = "examples.npz"
 MAP_NAME = "occupancy.yaml"
+#: A world's ground-truth collision map, when the dataset has one (simulated worlds do).
+TRUTH_NAME = "collision.yaml"
 COLUMNS = ("world", "x", "y", "theta", "label")
 #: Decimal places of x, y (metres) and theta (radians) in the CSV: micrometres, microradians.
 DECIMALS = 6
@@ -337,6 +343,8 @@ class CollisionDataset:
     root: Path | None = None
     table_source: str = "memory"
     _trinary: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+    #: Ground-truth collision labels per world (COLLISION / FREE / IGNORE), where known.
+    truths: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.world = np.asarray(self.world, dtype=np.int64).reshape(-1)
@@ -363,8 +371,17 @@ class CollisionDataset:
         root = Path(directory)
         manifest = read_manifest(root)
         maps: dict[str, OccupancyGrid] = {}
+        truths: dict[str, np.ndarray] = {}
         for w in manifest["worlds"]:
             maps[w["name"]] = load_map(root / w["map"])
+            if isinstance(w.get("truth"), str):
+                truth = load_map(root / w["truth"])
+                if truth.info.shape != maps[w["name"]].info.shape:
+                    raise NavstackError(
+                        f"{root / w['truth']}: truth grid {truth.info.shape} differs from "
+                        f"the map's {maps[w['name']].info.shape}"
+                    )
+                truths[w["name"]] = grid_to_truth(truth)
         names = list(maps)
         table = manifest["table"]
         csv_path = root / table["csv"]
@@ -392,6 +409,7 @@ class CollisionDataset:
             manifest=manifest,
             root=root,
             table_source=source,
+            truths=truths,
         )
 
     @classmethod
@@ -478,6 +496,7 @@ class CollisionDataset:
             labels=self.labels[idx],
             manifest=self.manifest,
             root=self.root,
+            truths=dict(self.truths),
         )
 
     def split_by_world(self, names: Iterable[str]) -> tuple[CollisionDataset, CollisionDataset]:
@@ -505,6 +524,7 @@ class CollisionDataset:
             labels=self.labels[keep],
             manifest=self.manifest,
             root=self.root,
+            truths={n: self.truths[n] for n in names if n in self.truths},
         )
 
     def folds(self, k: int, seed: int = 0) -> list[tuple[CollisionDataset, CollisionDataset]]:

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from navstack.grid import GridInfo, OccupancyGrid
+
 #: Ground-truth collision map labels (DESIGN.md 4).
 COLLISION = 1
 FREE = 0
@@ -106,3 +108,20 @@ def evaluate_map(
         "n_valid": int(valid.sum()),
         "n_positive": int(labels.sum()),
     }
+
+
+def truth_to_grid(labels: np.ndarray, info: GridInfo) -> OccupancyGrid:
+    """Ground-truth labels as a ROS-savable map: COLLISION occupied, FREE free, IGNORE
+    unknown (``collision.yaml`` of ``navstack world`` and of collected datasets)."""
+    data = np.full(info.shape, np.nan, dtype=np.float32)
+    data[labels == FREE] = 0.0
+    data[labels == COLLISION] = 1.0
+    return OccupancyGrid(info=info, data=data, meta={"kind": "ground_truth_collision"})
+
+
+def grid_to_truth(grid: OccupancyGrid) -> np.ndarray:
+    """(rows, cols) int8 labels of a loaded ground-truth map (inverse of truth_to_grid)."""
+    out = np.full(grid.info.shape, IGNORE, dtype=np.int8)
+    out[grid.free] = FREE
+    out[grid.occupied] = COLLISION
+    return out

@@ -43,11 +43,16 @@ class TrainParams:
     seed: int = 0
     bf16: bool = True
     threads: int = 0
+    #: Early stopping: end when validation AP has not improved for this many epochs and keep
+    #: the best epoch's weights (0 = train every epoch, the paper's way).
+    patience: int = 0
 
     def __post_init__(self) -> None:
         for key in ("epochs", "batch_size"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
+        if self.patience < 0:
+            raise ConfigError(f"train.patience must be >= 0, got {self.patience}")
         if not self.lr > 0 or not 0 < self.lr_decay <= 1:
             raise ConfigError(
                 "train.lr must be > 0 and train.lr_decay in (0, 1], "
@@ -121,7 +126,10 @@ def _train(
     codes = _codes(train_set, n)
     labels = torch.from_numpy(train_set.labels.astype(np.int64))
     val_codes = _codes(val_set, n) if val_set is not None and len(val_set) else None
+    val_maps = _validation_maps(val_set)
+    resolution = next(iter(train_set.maps.values())).info.resolution if train_set.maps else 0.05
     history: list[dict] = []
+    best: tuple[float, int, dict] | None = None  # (AP, epoch, weights)
     for epoch in range(params.epochs):
         lr = params.lr * params.lr_decay**epoch
         for g in opt.param_groups:
@@ -165,15 +173,45 @@ def _train(
             w = np.where(vl == 1, params.collision_weight, 1.0)
             ce = -(vl * np.log(p) + (1 - vl) * np.log(1 - p))
             rec["val_loss"] = float(np.sum(w * ce) / np.sum(w))
+        if val_maps:
+            rec["val_map_ap"] = _map_ap(model, val_maps, resolution, params.bf16)
         history.append(rec)
         log(
             f"epoch {epoch + 1}: loss {rec['train_loss']:.4f}"
             + (f", val AP {rec['val_ap']:.4f}" if "val_ap" in rec else "")
+            + (f", val map AP {rec['val_map_ap']:.4f}" if "val_map_ap" in rec else "")
             + f" ({rec['patches_per_s']:.0f} patches/s)"
         )
         if not math.isfinite(rec["train_loss"]):
             raise RuntimeError("training diverged (loss is not finite)")
+        score = rec.get("val_map_ap", rec.get("val_ap"))
+        if params.patience and score is not None:
+            if best is None or score > best[0]:
+                best = (score, epoch, {k: v.clone() for k, v in model.state_dict().items()})
+            elif epoch - best[1] >= params.patience:
+                log(f"early stop: validation AP best at epoch {best[1] + 1}")
+                break
+    if best is not None:
+        model.load_state_dict(best[2])
+        history[best[1]]["kept"] = True
     return model, history
+
+
+def _validation_maps(val_set: CollisionDataset | None) -> list:
+    """(map, truth) of the validation worlds that have a ground-truth map."""
+    if val_set is None:
+        return []
+    return [(val_set.maps[n], val_set.truths[n]) for n in val_set.names if n in val_set.truths]
+
+
+def _map_ap(model: torch.nn.Module, cases: list, resolution: float, bf16: bool) -> float:
+    """AP of the learned layer's (uncalibrated) score over the cells of validation maps:
+    what the robot plans on, not the patch classifier's view."""
+    from navstack.learning.scoring import layer_scores, valid_cells
+
+    y, raw, tri, _ = valid_cells(model, resolution, cases, dtype="bf16" if bf16 else "float32")
+    score = layer_scores(raw, tri)
+    return average_precision(y, np.where(np.isnan(score), 0.5, score))
 
 
 def plot_history(history: list[dict], path: str | Path) -> None:
@@ -192,8 +230,11 @@ def plot_history(history: list[dict], path: str | Path) -> None:
     a.set_ylabel("weighted cross-entropy")
     a.legend()
     if "val_ap" in history[0]:
-        b.plot(ep, [h["val_ap"] for h in history], "o-", color="#2ca02c")
+        b.plot(ep, [h["val_ap"] for h in history], "o-", color="#2ca02c", label="patches")
         b.set_ylabel("validation AP")
+    if "val_map_ap" in history[0]:
+        b.plot(ep, [h["val_map_ap"] for h in history], "o-", color="#9467bd", label="map cells")
+        b.legend()
     b.set_xlabel("epoch")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -209,11 +250,14 @@ def train_to_directory(
     resolution: float | None = None,
     progress: bool = True,
     extra: dict | None = None,
+    calibrate: bool = True,
 ) -> Path:
     """Train and write a checkpoint directory: config.yml, model.pkl, train_log.json, curves.
 
     The checkpoint records the resolution of the dataset's maps, which the network learned at
     (``resolution`` must agree when given; it is the fallback for a dataset without maps).
+    With ``calibrate`` and a validation set whose worlds have ground-truth maps, the
+    network's output is calibrated on them (:func:`calibrate_on`) and the calibration stored.
     """
     out = Path(out)
     resolutions = {round(g.info.resolution, 9) for g in train_set.maps.values()}
@@ -239,7 +283,29 @@ def train_to_directory(
         "train_positives": int(train_set.labels.sum()),
         **(extra or {}),
     }
-    save_checkpoint(out, model, ModelConfig.of_model(model, resolution=resolution, **keys))
+    calibration = None
+    cases = _validation_maps(val_set)
+    if calibrate and cases:
+        calibration, errors = calibrate_on(model, resolution, cases, fitted_on="validation maps")
+        keys["calibration_ece_cross_fit"] = errors
+    config = ModelConfig.of_model(model, resolution=resolution, calibration=calibration, **keys)
+    save_checkpoint(out, model, config)
     (out / "train_log.json").write_text(json.dumps(history, indent=1) + "\n")
     plot_history(history, out / "training_curves.png")
     return out
+
+
+def calibrate_on(
+    model: torch.nn.Module,
+    resolution: float,
+    cases: list,
+    *,
+    fitted_on: str = "",
+    orientations: int = 8,
+):
+    """(Calibration, cross-fitted errors) of ``model`` on (map, truth) ``cases``: see
+    :func:`navstack.learning.scoring.fit_calibration`."""
+    from navstack.learning.scoring import fit_calibration, valid_cells
+
+    y, raw, tri, groups = valid_cells(model, resolution, cases, orientations=orientations)
+    return fit_calibration(y, raw, tri, groups, fitted_on=fitted_on)

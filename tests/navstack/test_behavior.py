@@ -111,9 +111,6 @@ class FakeNav:
         self._spin_left -= 1
         return self._spin_left <= 0
 
-    def command_zero(self) -> None:
-        self.calls.append("command_zero")
-
 
 def tick(root, nav: FakeNav, n: int = 1) -> Status:
     """Tick ``n`` control cycles, advancing the fake clock like the navigator does."""
@@ -210,7 +207,7 @@ def test_a_failed_path_leads_to_recovery_clear_spin_wait_in_order():
         "spin_step",
     ]
     assert recovery_calls.count("spin_step") == 2
-    assert recovery_calls.index("command_zero") > recovery_calls.index("spin_step")
+    assert recovery_calls.index("stop") > recovery_calls.index("spin_step")  # Wait stands still
     assert nav.log[:4] == ["CountRecovery", "ClearObstacleLayer", "Spin", "Wait"]
     assert nav.n_recoveries == 1
     assert nav.status == "running"

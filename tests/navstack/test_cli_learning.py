@@ -20,6 +20,7 @@ from navstack.cli import main
 from navstack.experience import CollisionExample, ExperienceStore
 from navstack.learning.checkpoint import load_checkpoint
 from navstack.learning.dataset import load_dataset
+from navstack.learning.segmentation import segment_map
 from navstack.mapio import load_map
 from sims.evaluation import evaluate_split, format_scores
 
@@ -92,7 +93,19 @@ def test_segment_writes_map_image_probabilities_and_heatmap(pipeline, capsys):
     assert back.info == grid.info
     assert np.array_equal(np.isnan(back.data), unknown)
     np.testing.assert_allclose(back.data[~unknown], probs[~unknown], atol=0.5 / 255 + 1e-6)
-    assert "known cells predicted in collision" in capsys.readouterr().out
+    assert "known cells scored above 0.5" in capsys.readouterr().out
+    # the learned layer's score: the map's occupied cells at 1, the network's output elsewhere
+    assert (probs[grid.occupied] == 1.0).all()
+    raw_out = out.with_name("bathroom_raw.yaml")
+    assert (
+        cli("segment", _map_yaml(pipeline), "--model", pipeline["model"], "--out", raw_out, "--raw")
+        == 0
+    )
+    raw = np.load(raw_out.with_suffix(".npy"))
+    model, _ = load_checkpoint(pipeline["model"])
+    np.testing.assert_array_equal(raw, segment_map(grid, model).data)
+    free = grid.trinary() == 0.0
+    np.testing.assert_array_equal(probs[free], raw[free])  # no calibration in this checkpoint
 
 
 def test_segment_without_a_yaml_suffix_writes_beside_it(pipeline):
@@ -151,17 +164,29 @@ def test_retrain_adds_the_robots_bumps_and_writes_a_checkpoint(pipeline, tmp_pat
 
 
 def test_evaluate_split_scores_the_model_and_occupancy_only(pipeline):
-    model, _ = load_checkpoint(pipeline["model"])
-    result = evaluate_split(model, "test", worlds=TEST_WORLDS, progress=False)
-    assert result["split"] == "test" and result["worlds"] == 1
-    assert 0 < result["collision_cells"] < result["valid_cells"]
-    for method in ("model", "occupancy_only"):
-        assert set(result[method]) == {"precision", "recall", "ap"}
+    result = evaluate_split(pipeline["model"], "test", worlds=TEST_WORLDS, progress=False)
+    assert result["split"] == "test" and result["cases"] == 1
+    assert 0 < result["hidden_collision_cells"] <= result["collision_cells"]
+    assert result["collision_cells"] < result["valid_cells"]
+    for method in ("occupancy_only", "network", "layer"):
+        assert set(result[method]) == {
+            "precision",
+            "recall",
+            "precision_at_threshold",
+            "recall_at_threshold",
+            "precision_1cell_at_threshold",
+            "hidden_recall_at_threshold",
+            "ap",
+            "ece",
+        }
         assert all(0.0 <= v <= 1.0 for v in result[method].values())
-    assert [w["world"] for w in result["per_world"]] == ["bathroom_200"]
+    floor = result["forbidden_floor"]
+    assert set(floor) == {"laser_map", "learned", "oracle"}
+    assert floor["learned"] >= floor["laser_map"]  # the learned layer only adds obstacles
+    assert [w["name"] for w in result["per_case"]] == ["bathroom_200"]
     assert result["segmentation_s"] >= 0.0
     table = format_scores(result)
-    assert "occupancy only" in table and "1 test worlds" in table
+    assert "occupancy only" in table and "1 test maps" in table
 
 
 def test_evaluate_command_prints_the_table_and_writes_json(pipeline, tmp_path, monkeypatch, capsys):
@@ -174,15 +199,46 @@ def test_evaluate_command_prints_the_table_and_writes_json(pipeline, tmp_path, m
         "--split",
         "test",
         "--quiet",
-        "--orientations",
-        4,
         "--out",
         out,
     )
     assert rc == 0
     doc = json.loads(out.read_text())
-    assert doc["worlds"] == 1 and 0.0 <= doc["model"]["ap"] <= 1.0
+    assert doc["cases"] == 1 and 0.0 <= doc["layer"]["ap"] <= 1.0
     assert "AP" in capsys.readouterr().out
+
+
+def test_evaluate_on_a_map_and_its_truth_gives_what_the_split_gives_for_that_world(
+    pipeline, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(sims.evaluation, "split_worlds", lambda split: TEST_WORLDS)
+    cat, seed = TEST_WORLDS[0]
+    assert cli("world", "--category", cat, "--seed", seed, "--out", tmp_path / "w") == 0
+    out = tmp_path / "map.json"
+    rc = cli(
+        "evaluate",
+        "--model",
+        pipeline["model"],
+        "--map",
+        tmp_path / "w" / "occupancy.yaml",
+        "--truth",
+        tmp_path / "w" / "collision.yaml",
+        "--quiet",
+        "--out",
+        out,
+    )
+    assert rc == 0
+    by_map = json.loads(out.read_text())
+    by_split = evaluate_split(pipeline["model"], "test", worlds=TEST_WORLDS, progress=False)
+    assert by_map["collision_cells"] == by_split["collision_cells"]
+    assert by_map["layer"]["ap"] == pytest.approx(by_split["layer"]["ap"], abs=1e-6)
+    assert by_map["occupancy_only"]["ap"] == pytest.approx(by_split["occupancy_only"]["ap"])
+
+
+def test_evaluate_needs_both_a_map_and_its_truth(pipeline, tmp_path, capsys):
+    rc = cli("evaluate", "--model", pipeline["model"], "--map", tmp_path / "m.yaml", "--quiet")
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--truth" in err
 
 
 def test_a_corrupt_checkpoint_exits_2_with_one_line_naming_the_file(pipeline, tmp_path, capsys):

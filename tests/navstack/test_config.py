@@ -54,7 +54,7 @@ def test_the_bumper_config_adds_a_bumper_layer_between_the_map_and_inflation():
 def test_memory_across_runs_is_not_a_stack_setting(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_text("bumper_persist_across_runs: true\n")
-    with pytest.raises(ConfigError, match="bumper_persist_across_runs: unknown key"):
+    with pytest.raises(ConfigError, match=r"bumper_persist_across_runs: no longer .*memory:"):
         load_config(path)
 
 

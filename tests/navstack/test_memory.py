@@ -98,3 +98,29 @@ def test_a_memory_file_of_another_format_is_refused(tmp_path):
     (tmp_path / "m.npz").write_bytes(buf.getvalue())
     with pytest.raises(NavstackError, match="format is not 'navstack.memory/1'"):
         load_memory(tmp_path / "m.npz")
+
+
+def test_the_experience_in_a_memory_round_trips_exactly(tmp_path):
+    from navstack.experience import CollisionExample
+
+    ex = (
+        CollisionExample(time=1.5, pose=(1.0, 2.0, 0.3), point=(1.2, 2.1), direction=(1.0, 0.0)),
+        CollisionExample(
+            time=2.0,
+            pose=(0.1, 0.2, -3.0),
+            point=(0.1 / 3, 0.2),
+            direction=(0.0, 1.0),
+            label=0,
+            world="room",
+        ),
+    )
+    got = load_memory(save_memory(tmp_path / "m.npz", Memory({}, ex)))
+    assert got.experience == ex and bool(got)
+    assert got.only([]).experience == ex  # choosing layers keeps the experience
+
+
+def test_a_text_file_is_not_a_memory_archive(tmp_path):
+    path = tmp_path / "m.npz"
+    path.write_text("points: [[1, 2]]\n")
+    with pytest.raises(NavstackError, match=r"m\.npz: not a navstack memory file \(not an \.npz"):
+        load_memory(path)

@@ -7,6 +7,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import sims.collection as collection
@@ -55,6 +56,20 @@ def test_collect_writes_manifest_maps_worlds_and_both_tables(tiny):
 def test_examples_are_shared_evenly_with_the_remainder_to_the_first_worlds(tiny):
     m = json.loads((tiny / "manifest.json").read_text())
     assert [w["examples"] for w in m["worlds"]] == [101, 100, 100]
+
+
+def test_every_collected_world_has_its_ground_truth_map_for_validation(tiny):
+    from navstack.learning.metrics import COLLISION, FREE
+    from sims.ground_truth import collision_labels
+    from sims.world import World
+
+    ds = CollisionDataset.load(tiny)
+    assert set(ds.truths) == set(ds.names)
+    for name in ds.names:
+        truth = ds.truths[name]
+        world = World.load(tiny / name / "world.json")
+        np.testing.assert_array_equal(truth, collision_labels(world, ds.maps[name].info))
+        assert (truth == COLLISION).any() and (truth == FREE).any()
 
 
 def test_collected_dataset_loads_with_the_manifest_counts(tiny):

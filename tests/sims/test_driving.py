@@ -169,3 +169,74 @@ def test_collect_world_is_reproducible_for_a_seed_and_varies_between_seeds():
     c = collect_world(world, 100, np.random.default_rng(6))
     assert np.array_equal(a.poses, b.poses) and np.array_equal(a.labels, b.labels)
     assert not np.array_equal(a.poses, c.poses)
+
+
+def _approach_and_bump(ex):
+    """(approach examples, their bump) per bump: the free examples just before it that share
+    its orientation exactly."""
+    out = []
+    for i in np.flatnonzero(ex.labels == 1):
+        j = i - 1
+        before = []
+        while j >= 0 and ex.labels[j] == 0 and ex.poses[j, 2] == ex.poses[i, 2]:
+            before.append(ex.poses[j])
+            j -= 1
+        out.append((np.array(before).reshape(-1, 3), ex.poses[i]))
+    return out
+
+
+def test_approach_examples_are_the_impact_point_moments_before_the_bump_and_clear():
+    world = _room([_table(4.0, 2.0)])
+    sim = Simulator(world=world)
+    driver = StraightDriver(sim)
+    params = CollectionParams(approach_free=2, approach_range=(0.03, 0.2))
+    ex = collect_world(world, 800, np.random.default_rng(4), params)
+    pairs = _approach_and_bump(ex)
+    assert sum(len(b) for b, _ in pairs) > len(pairs)  # most bumps bring two
+    for before, bump in pairs:
+        assert len(before) <= 2
+        for x, y, _ in before:
+            d = math.hypot(x - bump[0], y - bump[1])
+            assert 0.03 - 1e-9 <= d <= 0.2 + 1e-9
+            assert driver.clearance(x, y, 0.5) > 0.0  # not touching anything yet
+
+
+def test_grazing_examples_lie_on_the_shell_facing_out_and_keep_their_clearance():
+    world = _room([_table(4.0, 2.0)])
+    driver = StraightDriver(Simulator(world=world))
+    params = CollectionParams(shell_free=3, shell_clearance=0.02)
+    paper = collect_world(world, 600, np.random.default_rng(5))
+    ex = collect_world(world, 600, np.random.default_rng(5), params)
+    assert (ex.labels == 0).mean() > (paper.labels == 0).mean()  # more free examples
+    grazing = 0
+    for x, y, _ in ex.poses[ex.labels == 0]:
+        if driver.clearance(x, y, 0.3) < 0.3:  # near something: must still be clear
+            assert driver.clearance(x, y, 0.3) >= 0.02 - 1e-9
+            grazing += 1
+    assert grazing > 0
+
+
+def test_without_the_extra_examples_the_labels_are_the_paper_s():
+    world = _room([_table(4.0, 2.0)])
+    a = collect_world(world, 300, np.random.default_rng(6))
+    b = collect_world(
+        world, 300, np.random.default_rng(6), CollectionParams(approach_free=0, shell_free=0)
+    )
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.labels, b.labels)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("approach_free", -1),
+        ("shell_free", 1.5),
+        ("approach_range", (0.3, 0.1)),
+        ("shell_clearance", -1),
+    ],
+)
+def test_extra_example_settings_out_of_range_are_refused_by_name(key, value):
+    from navstack.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=key):
+        CollectionParams(**{key: value})

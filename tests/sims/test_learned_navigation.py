@@ -22,9 +22,9 @@ def test_the_bundled_model_ships_with_a_model_card() -> None:
 
 
 def test_the_bundled_model_beats_occupancy_only_on_the_test_split(bundled) -> None:
-    model, cfg = bundled
-    result = evaluate_split(model, "test", resolution=cfg.resolution, progress=False)
-    m, o = result["model"], result["occupancy_only"]
+    _, cfg = bundled
+    result = evaluate_split(BUNDLED_MODEL, "test", resolution=cfg.resolution, progress=False)
+    m, o = result["layer"], result["occupancy_only"]
     assert m["recall"] - o["recall"] >= 0.20
     assert m["ap"] - o["ap"] >= 0.05
 

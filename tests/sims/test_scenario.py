@@ -192,14 +192,66 @@ def test_a_restarted_process_resumes_with_the_bumps_it_remembered(fig1, cached_m
         assert after.to_json()[key] == second[key], key
 
 
-def test_memory_of_a_layer_of_another_type_is_refused_by_name(fig1, cached_map, tmp_path):
+def test_memory_of_a_layer_of_another_type_is_refused_naming_file_and_layer(
+    fig1, cached_map, tmp_path
+):
     spec, base, _, _ = fig1
     path = save_memory(
         tmp_path / "m.npz", Memory({"bumper_layer": LayerMemory("learned", {"resolution": 0.05})})
     )
     spec = dataclasses.replace(spec, memory=MemorySpec(load=str(path)))
-    with pytest.raises(NavstackError, match="'bumper_layer' is from a 'learned' layer"):
+    with pytest.raises(
+        NavstackError, match=r"m\.npz: layer 'bumper_layer' is from a 'learned' layer"
+    ):
         run_scenario(spec, base=base, config=load_config(BUMPER), runs=1, progress=False)
+
+
+def test_a_memory_that_does_not_fit_its_layer_is_named_by_file_and_layer(
+    fig1, cached_map, tmp_path
+):
+    spec, base, _, _ = fig1
+    path = save_memory(tmp_path / "m.npz", Memory({"bumper_layer": LayerMemory("bumper", {})}))
+    spec = dataclasses.replace(spec, memory=MemorySpec(load=str(path)))
+    with pytest.raises(NavstackError, match=r"m\.npz: layer 'bumper_layer': bumper memory"):
+        run_scenario(spec, base=base, config=load_config(BUMPER), runs=1, progress=False)
+
+
+def test_a_memory_layer_name_the_stack_lacks_is_a_scenario_error(fig1, cached_map):
+    spec, base, _, _ = fig1
+    spec = dataclasses.replace(spec, memory=MemorySpec(layers=("bumpr_layer",)))
+    with pytest.raises(ScenarioError, match=r"memory.layers\[0\]: no layer named 'bumpr_layer'"):
+        run_scenario(spec, base=base, config=load_config(BUMPER), runs=1, progress=False)
+
+
+def test_each_run_learns_only_from_the_experience_its_memory_brings(fig1, cached_map, tmp_path):
+    """Runs without memory across them do not see each other's examples; with it, every
+    earlier example comes back through the memory (and the log file has them all)."""
+    from navstack.experience import read_examples
+
+    spec, base, _, _ = fig1
+    seen = []
+    real = scenario_mod.run_once
+
+    def spy(**kw):
+        rec, nav = real(**kw)
+        seen.append(len(nav.experience.examples))
+        return rec, nav
+
+    for across in (False, True):
+        seen.clear()
+        out = tmp_path / str(across)
+        s = dataclasses.replace(spec, memory=MemorySpec(across_runs=across))
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(scenario_mod, "run_once", spy)
+            run_scenario(
+                s, base=base, config=load_config(BASELINE), runs=2, out=out, progress=False
+            )
+        logged = len(read_examples(out / "experience.jsonl"))
+        assert seen[0] > 0 and logged == (seen[0] + seen[1] if not across else seen[1])
+        if across:
+            assert seen[1] == 2 * seen[0]  # the same run again, after the first one's memory
+        else:
+            assert seen[1] == seen[0]
 
 
 def test_a_third_party_layer_gets_scans_and_bumps_and_keeps_them_across_runs(

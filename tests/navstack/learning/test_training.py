@@ -13,6 +13,7 @@ from navstack.errors import ConfigError
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.learning.checkpoint import load_checkpoint
 from navstack.learning.dataset import CollisionDataset
+from navstack.learning.metrics import average_precision
 from navstack.learning.training import TrainParams, train, train_to_directory
 
 N = 20
@@ -169,3 +170,60 @@ def test_bad_training_params_are_config_errors_naming_the_key(key, value):
 def test_a_resolution_that_contradicts_the_maps_is_refused(data, tmp_path):
     with pytest.raises(ConfigError, match="differs from the dataset maps"):
         train_to_directory(data[0], tmp_path / "m", resolution=0.1, progress=False)
+
+
+def _with_truth(ds: CollisionDataset) -> CollisionDataset:
+    """``ds`` with a ground-truth map for its world: occupied cells next to free ones are
+    COLLISION, free cells FREE, the rest IGNORE."""
+    from scipy.ndimage import binary_dilation
+
+    ds = ds.subset(np.arange(len(ds)))  # a copy: the fixture's dataset stays as it is
+    grid = ds.maps["synth"]
+    occ = grid.data > 0.5
+    truth = np.full(occ.shape, -1, dtype=np.int8)
+    truth[~occ] = 0
+    truth[occ & binary_dilation(~occ)] = 1
+    ds.truths["synth"] = truth
+    return ds
+
+
+def test_early_stopping_ends_when_validation_ap_stops_rising(data):
+    train_set, val_set = data
+    params = TrainParams(input_size=N, epochs=6, lr=1e-12, bf16=False, patience=2)
+    _, history = train(train_set, params=params, val_set=val_set, progress=False, log=print)
+    # a learning rate too small to change anything: epoch 1 stays best, 2 more epochs, stop
+    assert [h["epoch"] for h in history] == [1, 2, 3]
+    assert [h.get("kept", False) for h in history] == [True, False, False]
+
+
+def test_the_best_epoch_s_weights_are_the_ones_returned(data):
+    train_set, val_set = data
+    params = TrainParams(input_size=N, epochs=3, lr=0.1, momentum=0.9, bf16=False, patience=3)
+    model, history = train(train_set, params=params, val_set=val_set, progress=False, log=print)
+    kept = next(h for h in history if h.get("kept"))
+    assert kept["val_ap"] == max(h["val_ap"] for h in history)
+    from navstack.learning.training import _codes, predict_patches
+
+    scores = predict_patches(model, _codes(val_set, N))
+    assert average_precision(val_set.labels, scores) == pytest.approx(kept["val_ap"], abs=1e-6)
+
+
+def test_validation_on_ground_truth_maps_is_logged_and_calibrates_the_checkpoint(data, tmp_path):
+    train_set, val_set = data
+    val_set = _with_truth(val_set)
+    out = train_to_directory(
+        train_set, tmp_path / "m", params=FAST, val_set=val_set, progress=False
+    )
+    log = json.loads((out / "train_log.json").read_text())
+    assert all(0.0 <= h["val_map_ap"] <= 1.0 for h in log)
+    _, cfg = load_checkpoint(out)
+    assert cfg.calibration is not None and cfg.calibration.fitted_on == "validation maps"
+    assert set(cfg.extra["calibration_ece_cross_fit"]) == {"isotonic", "temperature"}
+
+
+def test_without_ground_truth_maps_nothing_is_calibrated(data, tmp_path):
+    train_set, val_set = data
+    out = train_to_directory(
+        train_set, tmp_path / "m", params=FAST, val_set=val_set, progress=False
+    )
+    assert load_checkpoint(out)[1].calibration is None

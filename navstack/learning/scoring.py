@@ -1,0 +1,130 @@
+"""The learned layer's score of a map cell: the network's calibrated output fused with the map.
+
+One function for every consumer (the learned costmap layer, ``navstack segment``,
+``navstack evaluate``), so what is measured is what the robot plans on:
+
+1. the network's collision probability (segmentation at K orientations, per-cell max);
+2. calibrated by the checkpoint's :class:`~navstack.learning.calibration.Calibration`, when it
+   has one, so that the score is the collision rate of such cells on held-out maps;
+3. fused with the laser map: a cell the map shows occupied scores 1 and so outranks every
+   prediction (the laser saw something there); a cell unknown in the map stays NaN.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from navstack.grid import OCCUPIED, OccupancyGrid
+from navstack.learning.calibration import Calibration
+
+
+def fuse(probabilities: np.ndarray, trinary: np.ndarray) -> np.ndarray:
+    """(rows, cols) float32 scores: ``probabilities`` where the map is free, 1 where it is
+    occupied, NaN where ``probabilities`` is NaN (unknown) and the map is not occupied."""
+    out = np.asarray(probabilities, dtype=np.float32).copy()
+    out[np.asarray(trinary) == OCCUPIED] = 1.0
+    return out
+
+
+def layer_scores(
+    probabilities: np.ndarray,
+    trinary: np.ndarray,
+    calibration: Calibration | None = None,
+) -> np.ndarray:
+    """Steps 2 and 3 on raw per-cell network probabilities (NaN = unknown)."""
+    p = probabilities if calibration is None else calibration.apply(probabilities)
+    return fuse(p, trinary)
+
+
+def score_map(
+    grid: OccupancyGrid,
+    model,
+    model_resolution: float = 0.05,
+    *,
+    calibration: Calibration | None = None,
+    orientations: int = 8,
+    dtype: str = "float32",
+    raw: bool = False,
+) -> np.ndarray:
+    """(rows, cols) float32 learned-layer scores of ``grid`` (the network's own with ``raw``)."""
+    from navstack.learning.segmentation import segment_map
+
+    probs = segment_map(grid, model, model_resolution, orientations=orientations, dtype=dtype).data
+    if raw:
+        return probs.astype(np.float32)
+    return layer_scores(probs, grid.trinary(), calibration)
+
+
+def valid_cells(
+    model,
+    model_resolution: float,
+    cases,
+    *,
+    orientations: int = 8,
+    dtype: str = "float32",
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pooled over ``cases`` ((map, truth labels) pairs), at the cells with a label:
+    (labels 0/1, raw network probabilities (NaN = unknown), map trinary, case index)."""
+    from navstack.learning.metrics import COLLISION, IGNORE
+    from navstack.learning.segmentation import segment_map
+
+    ys, raws, tris, which = [], [], [], []
+    for i, (grid, truth) in enumerate(cases):
+        valid = truth != IGNORE
+        probs = segment_map(
+            grid, model, model_resolution, orientations=orientations, dtype=dtype
+        ).data
+        ys.append((truth[valid] == COLLISION).astype(np.int64))
+        raws.append(probs[valid])
+        tris.append(grid.trinary()[valid])
+        which.append(np.full(int(valid.sum()), i, dtype=np.int64))
+    cat = np.concatenate
+    return cat(ys), cat(raws), cat(tris), cat(which)
+
+
+def fitting_cells(raw: np.ndarray, trinary: np.ndarray) -> np.ndarray:
+    """(N,) bool: the cells a calibration learns from: known and not occupied in the map
+    (occupied cells score 1 whatever the network says)."""
+    return ~np.isnan(raw) & (trinary != OCCUPIED)
+
+
+def fit_calibration(
+    labels: np.ndarray,
+    raw: np.ndarray,
+    trinary: np.ndarray,
+    groups: np.ndarray,
+    *,
+    fitted_on: str = "",
+) -> tuple[Calibration, dict[str, float]]:
+    """The calibration of the network's output on held-out maps, and why it was chosen.
+
+    Isotonic and temperature calibration are each fitted on half of the maps (``groups``)
+    and scored (expected calibration error of the layer score) on the other half, both ways;
+    the method with the lower mean error is then fitted on all of them.
+    """
+    from navstack.learning.calibration import (
+        expected_calibration_error,
+        fit_isotonic,
+        fit_temperature,
+    )
+
+    use = fitting_cells(raw, trinary)
+    ids = np.unique(groups)
+    halves = [np.isin(groups, ids[0::2]), np.isin(groups, ids[1::2])]
+    fitters = {"isotonic": fit_isotonic, "temperature": fit_temperature}
+    errors: dict[str, float] = {}
+    for name, fit in fitters.items():
+        errs = []
+        for a, b in (halves, halves[::-1]):
+            if not (use & a).any() or not b.any():
+                continue
+            cal = fit(raw[use & a], labels[use & a])
+            score = layer_scores(raw[b], trinary[b], cal)
+            score = np.where(np.isnan(score), 0.5, score)
+            errs.append(expected_calibration_error(score, labels[b]))
+        errors[name] = float(np.mean(errs)) if errs else float("inf")
+    best = min(errors, key=errors.get)
+    return fitters[best](raw[use], labels[use], fitted_on=fitted_on), errors
+
+
+__all__ = ["fit_calibration", "fitting_cells", "fuse", "layer_scores", "score_map", "valid_cells"]
