@@ -19,10 +19,11 @@ Each run drives the navigator in the pymunk simulator until it reaches the goal,
 or runs out of time, and records simulated time, distance and every bump (the simulator's
 count, not the navigator's). Same scenario, config and seed give identical records.
 
-Between runs the robot's memory (its layers' ``state()``: bumper marks, a fine-tuned network)
-goes only through ``Navigator.snapshot()`` / ``restore()``; with an output folder it is also
-written to ``memory.npz`` after every run, which ``memory.load`` (or ``navstack run --memory``)
-gives to a later process.
+Between runs the robot's memory (its layers' ``state()``: bumper marks, a fine-tuned network;
+and its experience, the examples a learning layer learns from) goes only through
+``Navigator.snapshot()`` / ``restore()``. With ``memory.across_runs`` and an output folder it
+is also written to ``memory.npz`` after every run, which ``memory.load`` (or ``navstack run
+--memory``) gives to a later process. Every run appends its examples to ``experience.jsonl``.
 """
 
 from __future__ import annotations
@@ -80,9 +81,11 @@ class SamplerSpec:
 
 @dataclass(frozen=True)
 class MemorySpec:
-    """What the robot remembers between the runs of a scenario (its layers' memory)."""
+    """What the robot remembers between the runs of a scenario (its layers' memory and its
+    experience)."""
 
-    #: Carry the memory from each run to the next (False: every run starts afresh).
+    #: Carry the memory from each run to the next (False: every run starts from the memory
+    #: of ``load``, or from nothing).
     across_runs: bool = True
     #: Only these layers' memory (layer names); None = every layer's.
     layers: tuple[str, ...] | None = None
@@ -253,6 +256,7 @@ def run_once(
     time_limit: float = 120.0,
     control_rate: float = 10.0,
     memory: Memory | None = None,
+    memory_source: str = "memory",
     experience: ExperienceStore | None = None,
     record_frames: bool = False,
 ) -> tuple[RunRecord, Navigator]:
@@ -283,7 +287,7 @@ def run_once(
         seed=int(nav_seq.generate_state(1)[0]),
     )
     if memory:
-        nav.restore(memory)
+        nav.restore(memory, source=memory_source)
     nav.set_goal(goal)
     laser = (
         Laser(spec=robot.laser, rng=np.random.default_rng(laser_seq))
@@ -353,8 +357,15 @@ def run_once(
     return rec, nav
 
 
-def _initial_memory(spec: MemorySpec, base: Path) -> Memory | None:
-    """The memory a scenario starts from (``memory.load``), if any."""
+def _initial_memory(spec: MemorySpec, base: Path, config: StackConfig) -> Memory | None:
+    """The memory a scenario starts from (``memory.load``), if any; ScenarioError for a
+    ``memory.layers`` name that is no layer of the stack."""
+    names = [p.name for p in config.costmap.plugins]
+    for i, name in enumerate(spec.layers or ()):
+        if name not in names:
+            raise ScenarioError(
+                f"memory.layers[{i}]: no layer named {name!r} (layers: {', '.join(names)})"
+            )
     if spec.load is None:
         return None
     memory = load_memory(base / spec.load)
@@ -419,8 +430,8 @@ def run_scenario(
     store = out / "experience.jsonl" if out is not None else None
     if store is not None:
         store.unlink(missing_ok=True)  # a rerun into the same folder starts afresh
-    experience = ExperienceStore(store)
-    memory = _initial_memory(spec.memory, base)
+    memory = _initial_memory(spec.memory, base, config)
+    source = str(base / spec.memory.load) if spec.memory.load else "memory"
     records: list[RunRecord] = []
     lines = []
     for i in tqdm(range(runs), desc=spec.name, unit="run", disable=not progress):
@@ -440,13 +451,16 @@ def run_scenario(
             time_limit=spec.time_limit,
             control_rate=spec.control_rate,
             memory=memory,
-            experience=experience,
+            memory_source=source,
+            # this run's experience, logged to the file; what came before is in its memory
+            experience=ExperienceStore(store, load=False),
             record_frames=animate,
         )
         if spec.memory.across_runs:
             memory = nav.snapshot()
             if spec.memory.layers is not None:
                 memory = memory.only(spec.memory.layers)
+            source = f"memory after run {i}"
             if out is not None:
                 save_memory(out / "memory.npz", memory)
         nav.close()
