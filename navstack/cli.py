@@ -161,8 +161,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lr=args.lr,
         seed=args.seed,
         bf16=args.bf16,
+        patience=args.patience,
     )
-    out = train_to_directory(ds, args.out, params=params, val_set=val, progress=not args.quiet)
+    out = train_to_directory(
+        ds,
+        args.out,
+        params=params,
+        val_set=val,
+        progress=not args.quiet,
+        calibrate=args.calibrate,
+    )
     print(f"wrote {out}/config.yml, model.pkl, train_log.json, training_curves.png")
     return 0
 
@@ -172,7 +180,10 @@ def _add_train(sub) -> None:
         "train",
         help="train a collision network on a collected dataset",
         description="Train on bump examples with the paper's settings (weighted cross-entropy "
-        "w=2, SGD lr 0.025 halved each epoch, 10 epochs, batch 32).",
+        "w=2, SGD lr 0.025 halved each epoch, 10 epochs, batch 32). With a --val dataset whose "
+        "worlds have ground-truth maps (collected ones do), each epoch is also scored on those "
+        "maps as the learned layer sees them, --patience stops on that score, and the network's "
+        "output is calibrated on them and the calibration stored in config.yml.",
     )
     p.add_argument("data", help="dataset directory from `navstack collect`")
     p.add_argument("--patch", type=int, default=60, help="input size n (divisible by 4)")
@@ -184,6 +195,19 @@ def _add_train(sub) -> None:
     p.add_argument("--epochs", type=positive_int, default=10)
     p.add_argument("--batch-size", type=positive_int, default=32)
     p.add_argument("--lr", type=float, default=0.025)
+    p.add_argument(
+        "--patience",
+        type=int,
+        default=0,
+        help="stop after this many epochs without a better validation AP, keeping the best "
+        "(0 = train every epoch, the paper's way)",
+    )
+    p.add_argument(
+        "--calibrate",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="calibrate on the validation maps (default on when they have ground truth)",
+    )
     p.add_argument("--examples", type=int, default=0, help="seeded subset size (0 = all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
