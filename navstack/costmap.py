@@ -314,6 +314,8 @@ class Layer:
          a bump, :meth:`on_experience` with each free example (labelled only when some layer
          :attr:`consumes_experience`);
 
+    - the controller, each cycle it drives: :meth:`speed_limit` at the robot's pose (the
+      lowest limit of all layers caps the forward speed, as Nav2's speed filter);
     - recoveries: :meth:`reset` on the :attr:`clearable` layers (transient observations);
     - memory: :meth:`state` gives what the layer would keep across runs and restarts (JSON
       types and numpy arrays, or None), :meth:`restore` takes it back, in a fresh layer of
@@ -427,6 +429,11 @@ class Layer:
     ) -> None:
         """A labelled example was recorded; ``experience`` is every example so far, it included
         (the navigator's store, read-only)."""
+
+    def speed_limit(self, pose: Pose) -> float | None:
+        """The highest forward speed (m/s) this layer allows the robot at ``pose``, or None
+        for no limit (Nav2's speed filter); the controller takes the lowest of all layers."""
+        return None
 
     # -- memory --------------------------------------------------------------------------------
     def state(self) -> dict[str, Any] | None:

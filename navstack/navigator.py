@@ -299,8 +299,14 @@ class Navigator:
             self._replan = True
             self._cmd = (0.0, 0.0, True)
             return False
+        limits = [layer.speed_limit(self.pose) for layer in self.costmap.layers]
+        limits = [v for v in limits if v is not None]
         result = self.controller.compute(
-            self.pose, self.velocity, self._remaining_path(), self.costmap.master
+            self.pose,
+            self.velocity,
+            self._remaining_path(),
+            self.costmap.master,
+            speed_limit=min(limits) if limits else None,
         )
         self.last_control = result
         if not result.ok:

@@ -19,6 +19,7 @@ layer's memory (:meth:`LearnedLayer.state`), carried across runs and restarts.
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
+from scipy.ndimage import maximum_filter
 
 from navstack.costmap import (
     FREE_SPACE,
@@ -40,8 +42,8 @@ from navstack.costmap import (
 )
 from navstack.errors import FieldError
 from navstack.experience import CollisionExample
-from navstack.geometry import Pose
-from navstack.grid import GridInfo, OccupancyGrid
+from navstack.geometry import Pose, disc_cells
+from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import layer_scores
 
@@ -58,10 +60,27 @@ class LearnedParams:
 
     #: Checkpoint directory (config.yml + model.pkl); None = the bundled model.
     model: str | None = None
+    #: Cells whose score is above it are LETHAL (and inflated like any obstacle).
     threshold: float = 0.5
     orientations: int = 8
-    #: Cost proportional to the probability below the threshold (else FREE there).
+    #: Below the threshold, a prediction is not a wall: the cells where the robot's centre
+    #: would bring its body onto a cell scoring at least ``graded_min`` cost
+    #: ``graded_cost * score / threshold`` (the highest such score within the robot's radius),
+    #: so the planner goes around when it can and crosses when it must. Else FREE there.
     graded: bool = False
+    graded_min: float = 0.1
+    graded_cost: int = 200
+    #: Cells the robot's body has swept without a bump are proven free from then on: cells
+    #: whose centre came within ``swept_radius`` metres of the robot's centre (keep it below
+    #: the robot radius minus half a cell diagonal). They are part of the layer's memory.
+    clear_swept: bool = False
+    swept_radius: float = 0.24
+    #: Active confirmation: the robot drives at most ``speed_limit`` m/s while a cell scoring
+    #: above ``speed_limit_score`` (and not proven free) lies within ``speed_limit_distance``
+    #: metres of its footprint (None: no limit).
+    speed_limit: float | None = None
+    speed_limit_score: float = 0.2
+    speed_limit_distance: float = 0.3
     #: Learn while operating: fine-tune on the robot's bumps and free driving, swap the
     #: network in between control cycles and re-segment.
     online: bool = False
@@ -80,19 +99,51 @@ class LearnedParams:
             raise FieldError("threshold", f"must be in (0, 1], got {self.threshold}")
         if self.orientations < 1:
             raise FieldError("orientations", f"must be >= 1, got {self.orientations}")
+        for key in ("graded_min", "speed_limit_score"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                raise FieldError(key, f"must be in [0, 1], got {getattr(self, key)}")
+        if not 0 <= self.graded_cost <= INSCRIBED_INFLATED_OBSTACLE - 1:
+            raise FieldError("graded_cost", f"must be in [0, 252], got {self.graded_cost}")
+        for key in ("swept_radius", "speed_limit_distance"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                raise FieldError(key, f"must be a finite number >= 0, got {v}")
+        if self.speed_limit is not None and not (
+            math.isfinite(self.speed_limit) and self.speed_limit > 0
+        ):
+            raise FieldError("speed_limit", f"must be > 0 or null, got {self.speed_limit}")
 
 
-def probability_to_costs(probs: np.ndarray, threshold: float, *, graded: bool) -> np.ndarray:
-    """(rows, cols) uint8 costs from collision probabilities; NaN -> NO_INFORMATION."""
-    costs = np.full(probs.shape, NO_INFORMATION, dtype=np.uint8)
-    known = ~np.isnan(probs)
-    p = np.where(known, probs, 0.0)
+def scores_to_costs(
+    scores: np.ndarray,
+    threshold: float,
+    *,
+    graded: bool = False,
+    graded_min: float = 0.1,
+    graded_cost: int = 200,
+    radius_cells: float = 0.0,
+) -> np.ndarray:
+    """(rows, cols) uint8 costs from layer scores; NaN -> NO_INFORMATION.
+
+    Above ``threshold`` LETHAL; with ``graded``, a known cell within ``radius_cells`` of a
+    cell scoring in [graded_min, threshold] costs ``graded_cost * s / threshold`` for the
+    highest such score s (the robot's centre there would put its body on that cell).
+    """
+    costs = np.full(scores.shape, NO_INFORMATION, dtype=np.uint8)
+    known = ~np.isnan(scores)
+    s = np.where(known, scores, 0.0)
+    costs[known] = FREE_SPACE
     if graded:
-        graded_cost = np.floor(p / threshold * (INSCRIBED_INFLATED_OBSTACLE - 1)).astype(np.int64)
-        costs[known] = np.clip(graded_cost, 0, INSCRIBED_INFLATED_OBSTACLE - 1)[known]
-    else:
-        costs[known] = FREE_SPACE
-    costs[known & (p > threshold)] = LETHAL_OBSTACLE
+        g = np.where((s >= graded_min) & (s <= threshold), s, 0.0)
+        if radius_cells > 0 and g.any():
+            r = math.floor(radius_cells)
+            dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+            g = maximum_filter(
+                g, footprint=dr**2 + dc**2 <= radius_cells**2 + 1e-9, mode="constant"
+            )
+        cost = np.minimum(np.rint(graded_cost * g / threshold), INSCRIBED_INFLATED_OBSTACLE - 1)
+        costs[known] = cost[known].astype(np.uint8)
+    costs[known & (s > threshold)] = LETHAL_OBSTACLE
     return costs
 
 
@@ -120,6 +171,7 @@ class LearnedLayer(CostLayer):
         self._adapted = False
         self._grid: OccupancyGrid | None = None
         self._trinary: np.ndarray | None = None
+        self._proven: np.ndarray | None = None
         #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
         #: (rows, cols) float32 scores the costs come from: calibrated, fused with the map.
@@ -145,8 +197,36 @@ class LearnedLayer(CostLayer):
         return self._learner is not None
 
     def on_pose(self, pose: Pose, velocity: tuple[float, float], time: float) -> None:
-        """Swap in a fine-tuned network if one is ready (between two control cycles)."""
+        """Swap in a fine-tuned network if one is ready (between two control cycles), and
+        with ``clear_swept`` take the cells under the robot's body as proven free."""
         self.poll_model()
+        if not self.params.clear_swept or self.info is None or self.scores is None:
+            return
+        cells = disc_cells(self.info, pose[:2], self.params.swept_radius)
+        new = cells[~self._proven[cells[:, 0], cells[:, 1]]]
+        if len(new) == 0:
+            return
+        with self._lock:
+            self._proven[new[:, 0], new[:, 1]] = True
+            win = CellWindow(
+                int(new[:, 0].min()),
+                int(new[:, 0].max()) + 1,
+                int(new[:, 1].min()),
+                int(new[:, 1].max()) + 1,
+            )
+            self._refresh(win)
+
+    def speed_limit(self, pose: Pose) -> float | None:
+        """``speed_limit`` while an unproven prediction (not a cell the map shows occupied)
+        lies near the robot's footprint."""
+        p = self.params
+        if p.speed_limit is None or self.scores is None or self.info is None:
+            return None
+        reach = (self.layered.robot_radius if self.layered else 0.3) + p.speed_limit_distance
+        cells = disc_cells(self.info, pose[:2], reach)
+        s = self.scores[cells[:, 0], cells[:, 1]]
+        predicted = self._trinary[cells[:, 0], cells[:, 1]] != OCCUPIED  # not what the map shows
+        return p.speed_limit if bool(np.any(predicted & (s > p.speed_limit_score))) else None
 
     def on_experience(
         self, example: CollisionExample, experience: Sequence[CollisionExample]
@@ -174,27 +254,43 @@ class LearnedLayer(CostLayer):
 
     # -- memory --------------------------------------------------------------------------------
     def state(self) -> dict[str, Any] | None:
-        """The fine-tuned network (waiting for a fine-tune in progress); None while the
-        network is still the configured checkpoint."""
+        """The fine-tuned network (waiting for a fine-tune in progress) and the cells proven
+        free; None while there is neither."""
         if self._learner is not None:
             self._learner.wait()
             self.poll_model()
-        if not self._adapted:
-            return None
-        from navstack.learning.checkpoint import model_state
+        out: dict[str, Any] = {}
+        if self._proven is not None and self._proven.any():
+            out["proven_free"] = self._proven.copy()
+        if self._adapted:
+            from navstack.learning.checkpoint import model_state
 
-        return {"resolution": self._model_resolution, **model_state(self.model)}
+            out.update(resolution=self._model_resolution, **model_state(self.model))
+        return out or None
 
     def restore(self, state: dict[str, Any]) -> None:
-        """Use the network of :meth:`state` instead of the configured checkpoint."""
-        from navstack.learning.checkpoint import model_from_state
+        """Take back the network and the proven-free cells of :meth:`state`."""
+        proven = state.get("proven_free")
+        if proven is not None:
+            proven = np.asarray(proven)
+            if self._proven is None or proven.shape != self._proven.shape or proven.dtype != bool:
+                raise ValueError(
+                    f"learned memory: proven_free must be a bool grid of shape "
+                    f"{None if self._proven is None else self._proven.shape}"
+                )
+            with self._lock:
+                self._proven = proven.copy()
+                if self.scores is not None:
+                    self._refresh(None)
+        if "weights" in state:
+            from navstack.learning.checkpoint import model_from_state
 
-        try:
-            resolution = float(state["resolution"])
-        except (KeyError, TypeError, ValueError):
-            raise ValueError("learned memory needs a 'resolution'") from None
-        self.set_model(model_from_state(state, source=self.name), resolution=resolution)
-        self._adapted = True
+            try:
+                resolution = float(state["resolution"])
+            except (KeyError, TypeError, ValueError):
+                raise ValueError("learned memory needs a 'resolution'") from None
+            self.set_model(model_from_state(state, source=self.name), resolution=resolution)
+            self._adapted = True
 
     def close(self) -> None:
         """Wait for a fine-tune in progress to finish (a result not yet swapped in is not
@@ -228,8 +324,11 @@ class LearnedLayer(CostLayer):
     def match_size(self, info: GridInfo) -> None:
         super().match_size(info)
         self._trinary = None  # a new grid: the next map is segmented whole
+        self._proven = np.zeros(info.shape, dtype=bool)
 
     def on_map(self, grid: OccupancyGrid) -> None:
+        if self._proven is None or self._proven.shape != grid.info.shape:
+            self.match_size(grid.info)  # used on its own, without a costmap
         with self._lock:
             old, self._grid = self._trinary, grid
             new = grid.trinary()
@@ -288,13 +387,36 @@ class LearnedLayer(CostLayer):
 
     def _set_probabilities(self, probs: np.ndarray, win: CellWindow | None) -> None:
         self.probabilities = probs.astype(np.float32)
-        self.scores = layer_scores(self.probabilities, self._trinary, self._calibration)
-        self._costs = probability_to_costs(
-            self.scores, self.params.threshold, graded=self.params.graded
-        )
         self.segmentations += 1
+        self._refresh(win)
+
+    def _refresh(self, win: CellWindow | None) -> None:
+        """Scores and costs again from the probabilities, inside ``win`` (all when None)."""
         info = self._grid.info
-        self.touch(Bounds.of_info(info) if win is None else window_to_bounds(info, win))
+        if win is None:
+            win = CellWindow(0, info.height, 0, info.width)
+        p = self.params
+        radius = (self.layered.robot_radius if self.layered else 0.0) / info.resolution
+        reach = math.ceil(radius) + 1 if p.graded else 0
+        # the scores change inside win; graded costs up to the robot's radius around it
+        outer = win.grow(reach, info.shape)
+        ctx = outer.grow(reach, info.shape)
+        sl = ctx.slices
+        scores = layer_scores(self.probabilities[sl], self._trinary[sl], self._calibration)
+        scores[self._proven[sl] & (self._trinary[sl] != OCCUPIED)] = 0.0
+        if self.scores is None or self.scores.shape != info.shape:
+            self.scores = np.full(info.shape, np.nan, dtype=np.float32)
+        self.scores[sl] = scores
+        costs = scores_to_costs(
+            self.scores[sl],
+            p.threshold,
+            graded=p.graded,
+            graded_min=p.graded_min,
+            graded_cost=p.graded_cost,
+            radius_cells=radius,
+        )
+        self._costs[outer.slices] = costs[outer.relative_to(ctx)]
+        self.touch(window_to_bounds(info, outer))
 
     def update_costs(self, master: Costmap, bounds: Bounds) -> None:
         with self._lock:

@@ -194,6 +194,7 @@ class DwaController:
         self.params = params if params is not None else DwaParams()
         self.robot_radius = float(robot_radius)
         self._disc_cache: tuple[np.ndarray, float, np.ndarray] | None = None
+        self._vmax = self.params.max_vel_x
         self.reset()
 
     def reset(self) -> None:
@@ -214,10 +215,13 @@ class DwaController:
         costmap: Any,
         *,
         goal_yaw: float | None = None,
+        speed_limit: float | None = None,
     ) -> DwaResult:
         """Velocity command for robot ``pose`` (x, y, theta) moving at ``velocity`` (v, omega)
-        along world ``path`` (K, 2) on ``costmap`` (``.costs``/``.info`` or (costs, info))."""
+        along world ``path`` (K, 2) on ``costmap`` (``.costs``/``.info`` or (costs, info)),
+        forward speed at most ``speed_limit`` (m/s) when given (Nav2's speed limit)."""
         p = self.params
+        self._vmax = p.max_vel_x if speed_limit is None else min(p.max_vel_x, speed_limit)
         x, y, th = (float(c) for c in pose)
         v0, w0 = (float(c) for c in velocity)
         costs, info = as_costs(costmap)
@@ -313,8 +317,9 @@ class DwaController:
         """(S,) target v and omega samples inside the dynamic window of one control period."""
         p = self.params
         dt = 1.0 / p.controller_frequency
-        v_lo = max(p.min_vel_x, min(v0 - p.decel_lim_x * dt, p.max_vel_x))
-        v_hi = min(p.max_vel_x, max(v0 + p.acc_lim_x * dt, p.min_vel_x))
+        vmax = max(self._vmax, p.min_vel_x)
+        v_lo = max(p.min_vel_x, min(v0 - p.decel_lim_x * dt, vmax))
+        v_hi = min(vmax, max(v0 + p.acc_lim_x * dt, p.min_vel_x))
         w_lo = max(-p.max_vel_theta, min(w0 - p.acc_lim_theta * dt, p.max_vel_theta))
         w_hi = min(p.max_vel_theta, max(w0 + p.acc_lim_theta * dt, -p.max_vel_theta))
         v = np.linspace(v_lo, v_hi, p.vx_samples) if p.vx_samples > 1 else np.array([v_hi])

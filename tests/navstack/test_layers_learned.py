@@ -23,8 +23,9 @@ from navstack.costmap import (
     layer_registry,
 )
 from navstack.errors import CheckpointError, ConfigError
+from navstack.geometry import disc_cells
 from navstack.grid import GridInfo, OccupancyGrid
-from navstack.layers.learned import LearnedLayer, LearnedParams, probability_to_costs
+from navstack.layers.learned import LearnedLayer, LearnedParams, scores_to_costs
 from navstack.layers.static import StaticLayer, StaticParams
 from navstack.learning.checkpoint import ModelConfig, save_checkpoint
 from navstack.learning.models import CollisionNet, build_model
@@ -98,17 +99,27 @@ def _checkpoint(directory: Path, model: CollisionNet) -> Path:
 # -- probabilities to costs --------------------------------------------------------------------
 
 
-def test_probabilities_above_the_threshold_are_lethal_and_nan_has_no_information():
+def test_scores_above_the_threshold_are_lethal_and_nan_has_no_information():
     p = np.array([[0.0, 0.25, 0.5, 0.51, 1.0, np.nan]], dtype=np.float32)
-    costs = probability_to_costs(p, 0.5, graded=False)
+    costs = scores_to_costs(p, 0.5)
     assert costs.tolist() == [[FREE_SPACE, 0, 0, LETHAL_OBSTACLE, LETHAL_OBSTACLE, NO_INFORMATION]]
 
 
-def test_graded_costs_grow_with_the_probability_below_the_threshold():
-    p = np.array([[0.0, 0.25, 0.5, 0.51, np.nan]], dtype=np.float32)
-    costs = probability_to_costs(p, 0.5, graded=True)
+def test_graded_costs_grow_with_the_score_below_the_threshold():
+    p = np.array([[0.0, 0.05, 0.25, 0.5, 0.51, np.nan]], dtype=np.float32)
+    costs = scores_to_costs(p, 0.5, graded=True, graded_min=0.1, graded_cost=200)
     assert costs.dtype == np.uint8
-    assert costs.tolist() == [[0, 126, 252, LETHAL_OBSTACLE, NO_INFORMATION]]
+    assert costs.tolist() == [[0, 0, 100, 200, LETHAL_OBSTACLE, NO_INFORMATION]]
+
+
+def test_a_graded_prediction_costs_every_centre_that_would_put_the_body_on_it():
+    s = np.zeros((21, 21), dtype=np.float32)
+    s[10, 10] = 0.4
+    costs = scores_to_costs(s, 0.8, graded=True, graded_cost=200, radius_cells=4.0)
+    rr, cc = np.nonzero(costs)
+    assert np.all(np.hypot(rr - 10, cc - 10) <= 4.0 + 1e-9)
+    assert len(rr) == 49  # the cells of a radius-4 disc
+    assert set(costs[rr, cc].tolist()) == {100}  # never lethal: a prediction is not a wall
 
 
 # -- segmentation by the layer ---------------------------------------------------------------------
@@ -124,7 +135,8 @@ def test_the_layer_marks_its_models_probabilities_as_costs_cell_by_cell():
     np.testing.assert_allclose(layer.probabilities[free], 0.3, atol=1e-5)
     assert np.array_equal(known, occupied | free)
     assert (layer.costs[occupied] == LETHAL_OBSTACLE).all()
-    assert (layer.costs[free] == math.floor(0.3 / 0.5 * 252)).all()
+    # alone (no costmap, no radius), a graded cell costs its own score
+    assert (layer.costs[free] == round(200 * 0.3 / 0.5)).all()
     assert (layer.costs[~known] == NO_INFORMATION).all()
 
 
@@ -295,3 +307,67 @@ def test_bad_learned_parameters_are_config_errors(key, value):
 def test_the_learned_layer_is_registered_as_an_entry_point():
     assert layer_registry()["learned"].value == "navstack.layers.learned:LearnedLayer"
     assert layer_class("learned") is LearnedLayer
+
+
+# -- what the robot has proved, and active confirmation ------------------------------------
+
+
+def _in_costmap(model, **params) -> tuple[LayeredCostmap, LearnedLayer]:
+    grid = room()
+    layer = _layer(model, orientations=4, **params)
+    lc = LayeredCostmap(grid.info, [StaticLayer(), layer], robot_radius=0.3, occupancy=grid)
+    lc.update()
+    return lc, layer
+
+
+def test_cells_the_body_has_swept_are_free_from_then_on():
+    lc, layer = _in_costmap(centre_model(0.8, 0.9), clear_swept=True, swept_radius=0.24)
+    free = room().trinary() == 0.0
+    r, c = np.argwhere(free)[len(np.argwhere(free)) // 2]
+    xy = room().info.cell_to_world(np.array([r, c]))
+    assert layer.costs[r, c] == LETHAL_OBSTACLE
+    layer.on_pose((float(xy[0]), float(xy[1]), 0.0), (0.2, 0.0), 1.0)
+    lc.update()
+    assert layer.scores[r, c] == 0.0 and lc.costs[r, c] == FREE_SPACE
+    swept = {tuple(rc) for rc in np.argwhere(layer.scores == 0.0)}
+    disc = {tuple(rc) for rc in disc_cells(room().info, xy, 0.24) if free[tuple(rc)]}
+    assert swept == disc and len(disc) > 20  # every free cell under the body, nothing else
+    # occupied map cells are never cleared: the laser saw something there
+    assert (layer.scores[room().trinary() == 1.0] == 1.0).all()
+
+
+def test_swept_cells_are_remembered_and_restored():
+    _, layer = _in_costmap(centre_model(0.8, 0.9), clear_swept=True)
+    layer.on_pose((0.9, 0.9, 0.0), (0.2, 0.0), 1.0)
+    state = layer.state()
+    assert state is not None and state["proven_free"].sum() > 0
+    _, fresh = _in_costmap(centre_model(0.8, 0.9), clear_swept=True)
+    fresh.restore(state)
+    np.testing.assert_array_equal(fresh.scores, layer.scores)
+    np.testing.assert_array_equal(fresh.costs, layer.costs)
+
+
+def test_without_clearing_the_body_proves_nothing():
+    _, layer = _in_costmap(centre_model(0.8, 0.9))
+    before = layer.costs.copy()
+    layer.on_pose((0.9, 0.9, 0.0), (0.2, 0.0), 1.0)
+    np.testing.assert_array_equal(layer.costs, before)
+    assert layer.state() is None
+
+
+def test_the_robot_slows_down_near_unproven_predictions_only():
+    _, layer = _in_costmap(centre_model(0.3, 0.9), speed_limit=0.15, speed_limit_score=0.2)
+    assert layer.speed_limit((0.9, 0.9, 0.0)) == 0.15
+    _, quiet = _in_costmap(centre_model(0.1, 0.15), speed_limit=0.15, speed_limit_score=0.2)
+    assert quiet.speed_limit((0.9, 0.9, 0.0)) is None
+    _, off = _in_costmap(centre_model(0.3, 0.9))
+    assert off.speed_limit((0.9, 0.9, 0.0)) is None
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("graded_min", 1.5), ("graded_cost", 300), ("swept_radius", -1.0), ("speed_limit", 0.0)],
+)
+def test_confirmation_settings_out_of_range_are_refused_by_name(key, value):
+    with pytest.raises(ConfigError, match=key):
+        LearnedParams(**{key: value})
