@@ -24,6 +24,19 @@ else free), alignment.json, metrics.json and overlay.png. The truth maps are der
 world's geometry, so keep them out of the repository; ``--results DIR`` copies only the
 small outputs (alignment.json, metrics.json, overlay.png) there.
 
+``--map-source navstack`` scores a map navstack makes itself instead of the repository's (whose
+bookstore map is warped against its world, so that no offset aligns it):
+``sims.gazebo.rebuild_world`` rebuilds the world as a navstack world on a grid (the laser-height
+cross-sections as parts the laser sees, the other collidable cells as parts only the robot
+hits), ``sims.mapping.explore_world`` maps it with the project's laser mapping and default
+``ExplorationParams``, seeded by ``--seed``, and the truth is labelled on the same cells. With
+``--map`` the grid takes that map's resolution and cell lattice (else ``--resolution``, lattice
+through 0, 0). Writes to ``--out``: map.yaml/.pgm (the navstack map, thresholds applied),
+truth.yaml/.pgm, hidden.yaml/.pgm, metrics_navstack.json (the same scores, plus the rebuild's
+part counts, its agreement with ``collision_cells``, the exploration's time and an alignment
+check that the map lies in the world's frame) and overlay_navstack.png; ``--results`` copies
+the last two.
+
 Free points are the first pose of each repository's routes/route.yaml (map frame): the small
 house (5.18, 1.50), the bookstore (-1.04, 5.24). (The bookstore README's "initial position"
 (0.5, 1.0) lies within 0.275 m of a desk's collision mesh, so it cannot seed the wavefront.)
@@ -45,11 +58,19 @@ prints "invalid object" for the absent textures, harmlessly):
         --world worlds/bookstore.world --map /work/shared/maps/aws_bookstore/map.yaml \
         --free-point -1.04 5.24 --out /tmp/outside/aws_bookstore \
         --results experiments/results/outside/aws_bookstore
+    for w in small_house:5.18,1.50 bookstore:-1.04,5.24; do
+      n=${w%%:*}; p=${w#*:}
+      python experiments/outside_check.py --map-source navstack --world-dir /tmp/aws_$n \
+          --world worlds/$n.world --map /work/shared/maps/aws_$n/map.yaml \
+          --free-point ${p%,*} ${p#*,} --name aws_$n --out /tmp/outside/aws_${n}_navstack \
+          --results experiments/results/outside/aws_$n
+    done
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import shutil
@@ -69,8 +90,11 @@ from navstack.learning.metrics import average_precision, precision_recall_at  # 
 from navstack.mapio import load_map, save_map  # noqa: E402
 from sims import gazebo  # noqa: E402
 from sims.ground_truth import COLLISION, FREE, IGNORE, labels_to_grid  # noqa: E402
+from sims.mapping import ExplorationParams, explore_world  # noqa: E402
+from sims.robot import RobotSpec  # noqa: E402
 
 SMALL_OUTPUTS = ("alignment.json", "metrics.json", "overlay.png")
+NAVSTACK_OUTPUTS = ("metrics_navstack.json", "overlay_navstack.png")
 
 
 # --------------------------------------------------------------------------- alignment
@@ -317,6 +341,182 @@ def overlay(path: Path, grid: OccupancyGrid, labels, cells, free_point, title: s
     plt.close(fig)
 
 
+# --------------------------------------------------------------------------- navstack maps
+
+
+def _robot(args: argparse.Namespace) -> RobotSpec:
+    """The project's robot (sims.robot.RobotSpec) with this run's radius, body and laser."""
+    base = RobotSpec()
+    return dataclasses.replace(
+        base,
+        radius=args.radius,
+        body_z_min=args.body_bottom,
+        body_z_max=args.body_top,
+        laser=dataclasses.replace(base.laser, height=args.laser_height),
+    )
+
+
+def run_navstack(args: argparse.Namespace) -> dict:
+    """--map-source navstack: rebuild the world (sims.gazebo.rebuild_world), explore it with
+    sims.mapping.explore_world as the project's own worlds are (default ExplorationParams,
+    seeded), and score that map against the truth on the same cells."""
+    t0 = time.time()
+    name = args.name or args.out.name
+    world = load_gazebo(args)
+    body = (args.body_bottom, args.body_top)
+    ref = load_map(args.map) if args.map else None
+    resolution = ref.info.resolution if ref else args.resolution
+    align = (ref.info.origin_x, ref.info.origin_y) if ref else (0.0, 0.0)
+    info = gazebo.rebuild_grid(
+        world, resolution, body=body, ground_clearance=args.ground_clearance, align=align
+    )
+    t = time.time()
+    rebuilt = gazebo.rebuild_world(
+        world,
+        info,
+        tuple(args.free_point),
+        name=name,
+        body=body,
+        laser_height=args.laser_height,
+        ground_clearance=args.ground_clearance,
+    )
+    rebuild_s = time.time() - t
+    cells = rebuilt.cells
+    try:
+        labels = gazebo.truth_labels(cells.collidable, info, tuple(args.free_point), args.radius)
+    except ScenarioError:
+        x, y = args.free_point
+        raise ScenarioError(
+            f"{args.world}: --free-point ({x:g}, {y:g}) is off the world's grid or within "
+            f"{args.radius:g} m of its collision geometry"
+        ) from None
+    robot = _robot(args)
+    agreement = gazebo.rebuild_agreement(rebuilt, robot)
+
+    t = time.time()
+    local = explore_world(rebuilt.world, seed=args.seed, resolution=resolution, robot=robot)
+    explore_s = time.time() - t
+    grid = rebuilt.to_gazebo(local)
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    save_map(grid.classified(), args.out / "map.yaml")
+    save_map(labels_to_grid(labels, info), args.out / "truth.yaml")
+    save_map(
+        OccupancyGrid(info=info, data=cells.hidden.astype(np.float32)), args.out / "hidden.yaml"
+    )
+
+    # the map is made in the world's own frame: the best translation should be zero
+    check = argparse.Namespace(**{**vars(args), "rotate": 0.0, "offset": "none"})
+    alignment = measure_alignment(world, grid, check)
+    occ, free, unknown = grid.occupied, grid.free, grid.unknown
+    metrics = {
+        "world": name,
+        "world_file": args.world,
+        "map_source": "navstack",
+        "map": "map.yaml: sims.mapping.explore_world of the world rebuilt by "
+        "sims.gazebo.rebuild_world (laser-visible cross-section pieces, hidden cells as "
+        "parts the laser does not see)",
+        "free_point_map_frame": list(args.free_point),
+        "grid": {
+            "resolution": info.resolution,
+            "width": info.width,
+            "height": info.height,
+            "origin": [round(info.origin_x, 6), round(info.origin_y, 6)],
+            "lattice_of": str(args.map) if args.map else None,
+        },
+        "robot": {
+            "radius": args.radius,
+            "body": [args.body_bottom, args.body_top],
+            "ground_clearance": args.ground_clearance,
+            "laser_height": args.laser_height,
+        },
+        "collisions": len(world.collisions),
+        "static_collisions": sum(c.static for c in world.collisions),
+        "open_sections": list(cells.open_sections),
+        "skipped": world.skipped,
+        "notes": [n.replace(str(args.world_dir), "WORLD_DIR") for n in world.notes],
+        "rebuild": {**rebuilt.counts, "seconds": round(rebuild_s, 2)},
+        "rebuild_agreement": agreement,
+        "exploration": {
+            "seed": args.seed,
+            "poses": int(local.meta.get("exploration_poses", 0)),
+            "seconds": round(explore_s, 1),
+            "params": dataclasses.asdict(ExplorationParams()),
+        },
+        "map_cells": {
+            "occupied": int(occ.sum()),
+            "free": int(free.sum()),
+            "unknown": int(unknown.sum()),
+            "neither": int((~occ & ~free & ~unknown).sum()),
+        },
+        "alignment_check": {
+            "f1_zero": alignment["f1_zero"],
+            "f1_zero_within_1_cell": alignment["f1_zero_within_1_cell"],
+            "best": alignment["best"],
+            "quadrants_agree": alignment["quadrants_agree"],
+        },
+        **counts(cells, labels),
+        "occupancy_only": occupancy_scores(grid, labels),
+        "false_positives": false_positives(grid, labels),
+    }
+    (args.out / "metrics_navstack.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    o = metrics["occupancy_only"]
+    title = (
+        f"{name}: truth from {args.world}; map by navstack laser mapping of the rebuilt world "
+        f"(seed {args.seed}, {metrics['exploration']['poses']} poses); "
+        f"P {o['precision']:.3f} R {o['recall']:.3f} AP {o['ap']:.3f}"
+    )
+    overlay(args.out / "overlay_navstack.png", grid, labels, cells, args.free_point, title)
+    if args.results:
+        args.results.mkdir(parents=True, exist_ok=True)
+        for f in NAVSTACK_OUTPUTS:
+            shutil.copy2(args.out / f, args.results / f)
+    metrics["seconds"] = round(time.time() - t0, 1)
+    return {"alignment": alignment, "metrics": metrics}
+
+
+def false_positives(grid: OccupancyGrid, labels: np.ndarray) -> dict:
+    """Map-occupied cells whose truth is FREE, and how many of them touch (8-connected) a
+    COLLISION cell: a laser return that range noise put into the free cell beside a surface."""
+    fp = grid.occupied & (labels == FREE)
+    near = fp & gazebo.dilate(labels == COLLISION, 1)
+    return {
+        "cells": int(fp.sum()),
+        "beside_collision": int(near.sum()),
+        "share_beside_collision": round(float(near.sum()) / max(int(fp.sum()), 1), 4),
+    }
+
+
+def report_navstack(result: dict) -> str:
+    m = result["metrics"]
+    o, rb, ag, ex = m["occupancy_only"], m["rebuild"], m["rebuild_agreement"], m["exploration"]
+    fp = m["false_positives"]
+    col, vis = ag["collidable"], ag["laser_visible"]
+    b = m["alignment_check"]["best"]
+    return "\n".join(
+        [
+            f"{m['world']} (navstack map): {m['collisions']} collisions, {m['seconds']} s",
+            f"  rebuilt: {rb['parts']} parts ({rb['visible_pieces']} cross-section pieces, "
+            f"{rb['sheet_strips']} sheet strips, {rb['hidden_rectangles']} hidden rectangles), "
+            f"{rb['seconds']} s",
+            f"  agreement with collision_cells: collidable {col['only_rebuilt']} extra / "
+            f"{col['only_gazebo']} missing of {col['cells']}; laser-visible "
+            f"{vis['only_rebuilt']} extra / {vis['only_gazebo']} missing of {vis['cells']}; "
+            f"labels equal: {ag['labels_equal']}",
+            f"  explored: {ex['poses']} poses, seed {ex['seed']}, {ex['seconds']} s; map F1 "
+            f"{m['alignment_check']['f1_zero']:.3f} at offset 0, best at ({b['dr']}, {b['dc']})",
+            f"  cells: collidable {m['collidable_cells']}, laser-visible "
+            f"{m['laser_visible_cells']}, hidden {m['hidden_cells']}; COLLISION "
+            f"{m['collision_cells']}, of which hidden {m['hidden_collision_cells']} "
+            f"({100 * m['share_collision_hidden']:.1f} %)",
+            f"  occupancy only: precision {o['precision']:.3f}, recall {o['recall']:.3f}, "
+            f"AP {o['ap']:.3f} over {o['n_valid']} cells ({o['n_positive']} COLLISION); "
+            f"{fp['cells']} occupied cells are FREE, {fp['beside_collision']} of them beside "
+            "a COLLISION cell",
+        ]
+    )
+
+
 # --------------------------------------------------------------------------- main
 
 
@@ -331,7 +531,19 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=[],
         help="extra model directories (GAZEBO_MODEL_PATH); WORLD_DIR/models is always searched",
     )
-    ap.add_argument("--map", type=Path, required=True, help="the world's ROS map yaml")
+    ap.add_argument(
+        "--map-source",
+        choices=("repo", "navstack"),
+        default="repo",
+        help="repo: score the world's own map (--map); navstack: rebuild the world from its "
+        "collision geometry, map it with navstack's laser mapping and score that map",
+    )
+    ap.add_argument(
+        "--map",
+        type=Path,
+        help="the world's ROS map yaml (required for --map-source repo; with navstack, "
+        "optional: the rebuilt grid then takes its resolution and cell lattice)",
+    )
     ap.add_argument(
         "--free-point", type=float, nargs=2, required=True, metavar=("X", "Y"),
         help="a point the robot can stand on, map frame (seeds the wavefront)",
@@ -349,18 +561,30 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--body-top", type=float, default=gazebo.BODY_BAND[1])
     ap.add_argument("--ground-clearance", type=float, default=gazebo.GROUND_CLEARANCE)
     ap.add_argument("--radius", type=float, default=0.275)
-    return ap.parse_args(argv)
+    ap.add_argument("--seed", type=int, default=0, help="navstack: exploration seed")
+    ap.add_argument(
+        "--resolution", type=float, default=0.05, help="navstack without --map: cell size, m"
+    )
+    args = ap.parse_args(argv)
+    if args.map_source == "repo" and args.map is None:
+        ap.error("--map is required with --map-source repo")
+    return args
 
 
-def run(args: argparse.Namespace) -> dict:
-    t0 = time.time()
-    name = args.name or args.out.name
-    world_file = args.world_dir / args.world
-    world = gazebo.load_world(
-        world_file,
+def load_gazebo(args: argparse.Namespace) -> gazebo.GazeboWorld:
+    return gazebo.load_world(
+        args.world_dir / args.world,
         [args.world_dir / "models", *args.model_dir],
         search_roots=[args.world_dir],
     )
+
+
+def run(args: argparse.Namespace) -> dict:
+    if args.map_source == "navstack":
+        return run_navstack(args)
+    t0 = time.time()
+    name = args.name or args.out.name
+    world = load_gazebo(args)
     grid = load_map(args.map)
     alignment = measure_alignment(world, grid, args)
     dr, dc = alignment["applied"]["dr"], alignment["applied"]["dc"]
@@ -415,6 +639,8 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def report(result: dict) -> str:
+    if result["metrics"].get("map_source") == "navstack":
+        return report_navstack(result)
     a, m = result["alignment"], result["metrics"]
     o = m["occupancy_only"]
     q = ", ".join(f"{k} ({v['best_dr']},{v['best_dc']})" for k, v in a["quadrants"].items())

@@ -18,6 +18,13 @@ says, cell by cell, what a round robot would really hit (DESIGN.md 4):
   ``hidden`` (collidable, not laser-visible: what a 2D laser map cannot show).
 - :func:`truth_labels` turns the collidable cells into ground-truth labels with the same
   wavefront as :func:`sims.ground_truth.collision_labels`, seeded from a free point.
+- :func:`rebuild_world` rebuilds the world as a navstack :class:`~sims.world.World` on a grid
+  (:func:`rebuild_grid`), so that navstack's own laser mapping can map it: the laser-height
+  cross-sections as convex parts the laser sees (:func:`convex_pieces`, a sweep
+  decomposition; open or cancelled pieces of a section as thin strips), the rest of the
+  collidable cells as cell rectangles above or below the laser. Its
+  ``sims.ground_truth`` equals :func:`collision_cells`' collidable mask
+  (:func:`rebuild_agreement` checks it).
 
 Rasterisation is exact for the triangles (no sampling). A triangle clipped to the slab
 ``z_lo <= z <= z_hi`` is a convex polygon, and so is its projection onto the floor; a cell
@@ -69,7 +76,9 @@ from scipy.spatial import cKDTree
 
 from navstack.errors import ScenarioError
 from navstack.grid import GridInfo
+from sims.geometry import Part, rasterize
 from sims.ground_truth import reachable_from, wavefront_labels
+from sims.world import Item, World
 
 #: Height of the robot's laser (DESIGN.md 4) and its body band, metres.
 LASER_HEIGHT = 0.30
@@ -973,8 +982,19 @@ def closed_loops(
     in pairs, closest first, by a straight segment when they are at most ``max_gap`` apart: a
     missing end face (a wall at a door opening) is closed, a lone sheet is not filled.
     """
+    closed, _, loose = split_loops(seg, tol=tol, max_gap=max_gap)
+    return closed, loose
+
+
+def split_loops(
+    seg: np.ndarray, *, tol: float = 1e-6, max_gap: float = 0.3, snap: bool = False
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """(closed, open, loose ends): :func:`closed_loops`' closed segments (joins included), the
+    segments of ``seg`` left on open chains (joins not included: a sheet, a surface without
+    volume) and the number of loose ends. ``snap``: end points that are one point (within
+    ``tol``) are moved onto it exactly, so that loops close exactly."""
     if not len(seg):
-        return seg, 0
+        return seg, seg, 0
     pts = seg.reshape(-1, 2)
     tree = cKDTree(pts)
     pairs = tree.query_pairs(tol, output_type="ndarray")
@@ -985,7 +1005,8 @@ def closed_loops(
     keep = node[:, 0] != node[:, 1]
     seg, node = seg[keep], node[keep]
     if not len(seg):
-        return seg, 0
+        return seg, seg, 0
+    n_orig = len(seg)
     n_nodes = int(node.max()) + 1
     degree = np.bincount(node.ravel(), minlength=n_nodes)
     first = np.full(n_nodes, -1)
@@ -1015,7 +1036,9 @@ def closed_loops(
     _, comp = connected_components(g, directed=False)
     odd = np.bincount(comp, weights=degree % 2, minlength=comp.max() + 1)
     closed = odd[comp[node[:, 0]]] == 0
-    return seg[closed], int(odd.sum())
+    if snap:
+        seg = where[node]
+    return seg[closed], seg[:n_orig][~closed[:n_orig]], int(odd.sum())
 
 
 def _even_odd(out: np.ndarray, seg: np.ndarray, res: float) -> None:
@@ -1202,3 +1225,421 @@ def rotated(collisions: Sequence[Collision], angle: float, about=(0.0, 0.0)) -> 
         Collision(c.name, c.geometry, _apply(m, c.triangles), c.static, c.source)
         for c in collisions
     ]
+
+
+# --------------------------------------------------------------------------- a navstack world
+
+#: Half-width of the strip that stands for an open cross-section (a sheet with no inside).
+SHEET_HALF_WIDTH = 5e-4
+#: Hidden parts stop this far short of the laser height (above or below it).
+_HIDDEN_Z_GAP = 1e-3
+
+
+def _cluster(values: np.ndarray, tol: float) -> np.ndarray:
+    """Sorted distinct values, those within ``tol`` of the previous one merged into it."""
+    v = np.sort(np.asarray(values, dtype=np.float64))
+    if not len(v):
+        return v
+    return v[np.r_[True, np.diff(v) > tol]]
+
+
+def convex_pieces(seg: np.ndarray, *, tol: float = 1e-9) -> list[np.ndarray]:
+    """Convex polygons ((K, 2) vertices, counter-clockwise) whose union is the even-odd inside
+    of the closed loops ``seg`` (M, 2, 2), as :func:`_even_odd` fills them.
+
+    A sweep decomposition: the plane is cut into horizontal slabs at every end point's y and
+    wherever two segments cross; the segments crossing a slab, sorted by x, bound the inside in
+    pairs (even-odd), each pair a trapezoid. A trapezoid standing on the top edge of one below
+    it joins it while the union stays convex (its left side turning right going up, its right
+    side turning left), so a convex loop comes out as one piece and a wall as few. Pieces may
+    touch but never overlap; collinear and repeated vertices are dropped.
+    """
+    s = np.asarray(seg, dtype=np.float64).reshape(-1, 2, 2)
+    if not len(s):
+        return []
+    s = np.where((s[:, 0, 1] > s[:, 1, 1])[:, None, None], s[:, ::-1], s)  # bottom -> top
+    x0, y0, x1, y1 = s[:, 0, 0], s[:, 0, 1], s[:, 1, 0], s[:, 1, 1]
+    breaks = _cluster(np.concatenate([y0, y1]), tol)
+
+    def snap(y: np.ndarray) -> np.ndarray:
+        return np.searchsorted(breaks, y + tol, side="right") - 1
+
+    for _ in range(100):  # add the y of crossings inside slabs until there are none
+        i0, i1 = snap(y0), snap(y1)
+        ok = np.flatnonzero(i1 > i0)  # horizontal segments bound no slab
+        cnt = i1[ok] - i0[ok]
+        sid = np.repeat(ok, cnt)
+        k = i0[sid] + np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        slope = (x1[sid] - x0[sid]) / (y1[sid] - y0[sid])
+        # x where each segment crosses its slab's bottom (break k) and top (k + 1); its own
+        # end points exactly, so that a loop's segments meet there
+        xb = np.where(k == i0[sid], x0[sid], x0[sid] + (breaks[k] - y0[sid]) * slope)
+        xt = np.where(k + 1 == i1[sid], x1[sid], x0[sid] + (breaks[k + 1] - y0[sid]) * slope)
+        order = np.lexsort((xb + xt, k))
+        sid, k, xb, xt, slope = sid[order], k[order], xb[order], xt[order], slope[order]
+        same = k[1:] == k[:-1]
+        bad = np.flatnonzero(same & ((xb[:-1] > xb[1:] + tol) | (xt[:-1] > xt[1:] + tol)))
+        if not len(bad):
+            break
+        a, b = bad, bad + 1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # x = xb + (y - yb) * slope on both lines
+            yb = breaks[k[a]]
+            yc = yb + (xb[b] - xb[a]) / (slope[a] - slope[b])
+        inside = np.isfinite(yc) & (yc > yb + tol) & (yc < breaks[k[a] + 1] - tol)
+        if not inside.any():
+            break
+        breaks = _cluster(np.concatenate([breaks, yc[inside]]), tol)
+
+    if not len(k):
+        return []
+    # even-odd pairs within each slab: positions 0-1, 2-3, ... of its sorted segments
+    start = np.r_[True, k[1:] != k[:-1]]
+    first = np.maximum.accumulate(np.where(start, np.arange(len(k)), 0))
+    pos = np.arange(len(k)) - first
+    left = np.flatnonzero((pos % 2 == 0) & np.r_[k[1:] == k[:-1], False])
+    right = left + 1
+    wide = (xb[right] - xb[left] > tol) | (xt[right] - xt[left] > tol)
+    left, right = left[wide], right[wide]
+
+    pieces: list[list[list[tuple[float, float]]]] = []
+    below: dict = {}  # pieces whose top edge is this slab's bottom, by that edge's x pair
+    ending: dict = {}  # pieces whose top edge is this slab's top
+    slab = -2
+    for li, ri in zip(left.tolist(), right.tolist(), strict=True):
+        kk = int(k[li])
+        if kk != slab:  # a new slab: the pieces ending at its bottom may grow into it
+            below, ending = (ending if kk == slab + 1 else {}), {}
+            slab = kk
+        ya, yb_ = float(breaks[kk]), float(breaks[kk + 1])
+        bl, br = (float(xb[li]), ya), (float(xb[ri]), ya)
+        tl, tr = (float(xt[li]), yb_), (float(xt[ri]), yb_)
+        piece = below.pop((round(bl[0], 7), round(br[0], 7)), None)
+        if piece is not None:
+            (l0, l1), (r0, r1) = piece[0][-2:], piece[1][-2:]
+            turn_l = (l1[0] - l0[0]) * (tl[1] - l1[1]) - (l1[1] - l0[1]) * (tl[0] - l1[0])
+            turn_r = (r1[0] - r0[0]) * (tr[1] - r1[1]) - (r1[1] - r0[1]) * (tr[0] - r1[0])
+            if turn_l <= 1e-12 and turn_r >= -1e-12:
+                piece[0].append(tl)
+                piece[1].append(tr)
+            else:
+                piece = None
+        if piece is None:
+            piece = [[bl, tl], [br, tr]]
+            pieces.append(piece)
+        ending[(round(tl[0], 7), round(tr[0], 7))] = piece
+    out = []
+    for lefts, rights in pieces:
+        poly = _clean_polygon(np.array(rights + lefts[::-1]), tol)
+        if poly is not None:
+            out.append(poly)
+    return out
+
+
+def _clean_polygon(pts: np.ndarray, tol: float) -> np.ndarray | None:
+    """``pts`` without repeated and collinear vertices; None when less than a sliver is left."""
+    for _ in range(3):
+        if len(pts) < 3:
+            return None
+        pts = pts[np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1) > tol]
+        if len(pts) < 3:
+            return None
+        d0 = pts - np.roll(pts, 1, axis=0)
+        d1 = np.roll(pts, -1, axis=0) - pts
+        keep = np.abs(d0[:, 0] * d1[:, 1] - d0[:, 1] * d1[:, 0]) > 1e-12
+        if keep.all():
+            break
+        pts = pts[keep]
+    if len(pts) < 3:
+        return None
+    x, y = pts[:, 0], pts[:, 1]
+    area = 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return pts if area > 1e-10 else None
+
+
+def _inside(points: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """(P,) bool: points inside the loops ``seg`` (M, 2, 2) by the even-odd rule."""
+    out = np.zeros(len(points), dtype=bool)
+    y0, y1 = seg[:, 0, 1], seg[:, 1, 1]
+    lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = (seg[:, 1, 0] - seg[:, 0, 0]) / (y1 - y0)
+    step = max(1, (1 << 20) // max(len(seg), 1))
+    for i in range(0, len(points), step):
+        px, py = points[i : i + step, :1], points[i : i + step, 1:]
+        crosses = (lo <= py) & (py < hi)
+        x = seg[:, 0, 0] + (py - y0) * inv
+        out[i : i + step] = (np.sum(crosses & (x > px), axis=1) % 2).astype(bool)
+    return out
+
+
+def lone_segments(seg: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """The segments of closed loops ``seg`` (M, 2, 2) with the outside on both sides: a
+    surface the even-odd rule cancels (a face the mesh holds twice) that a laser still hits."""
+    seg = np.asarray(seg, dtype=np.float64).reshape(-1, 2, 2)
+    if not len(seg):
+        return seg
+    mid = seg.mean(axis=1)
+    d = seg[:, 1] - seg[:, 0]
+    n = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.maximum(
+        np.linalg.norm(d, axis=1, keepdims=True), 1e-300
+    )
+    inside = _inside(np.concatenate([mid + eps * n, mid - eps * n]), seg)
+    return seg[~inside[: len(seg)] & ~inside[len(seg) :]]
+
+
+def sheet_strips(seg: np.ndarray, half_width: float = SHEET_HALF_WIDTH) -> list[np.ndarray]:
+    """Counter-clockwise rectangles ``half_width`` either side of each segment (M, 2, 2): an
+    open cross-section (a sheet with no inside) as convex parts a laser can hit."""
+    out = []
+    for p, q in np.asarray(seg, dtype=np.float64).reshape(-1, 2, 2):
+        d = q - p
+        n = float(np.hypot(*d))
+        if n <= 1e-9:
+            continue
+        off = np.array([-d[1], d[0]]) * (half_width / n)
+        out.append(np.array([p - off, q - off, q + off, p + off]))
+    return out
+
+
+def mask_rectangles(mask: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """(row0, row1, col0, col1), ends exclusive: rectangles that tile the True cells of
+    ``mask`` exactly (each row's runs, stacked while the run below has the same columns)."""
+    rects = []
+    active: dict[tuple[int, int], int] = {}
+    H = mask.shape[0]
+    for r in range(H + 1):
+        runs: set[tuple[int, int]] = set()
+        if r < H:
+            d = np.diff(np.r_[0, mask[r].astype(np.int8), 0])
+            runs = set(
+                zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True)
+            )
+        for key in [key for key in active if key not in runs]:
+            rects.append((active.pop(key), r, *key))
+        for key in runs:
+            active.setdefault(key, r)
+    return sorted(rects)
+
+
+def rebuild_grid(
+    world: GazeboWorld | Sequence[Collision],
+    resolution: float = 0.05,
+    *,
+    margin: float = 0.5,
+    body: tuple[float, float] = BODY_BAND,
+    ground_clearance: float = GROUND_CLEARANCE,
+    align: tuple[float, float] = (0.0, 0.0),
+) -> GridInfo:
+    """The grid a world is rebuilt on: the x, y extent of the geometry within the body band
+    plus ``margin`` metres, its cell corners on the lattice through ``align`` (a map's origin,
+    so that the grid's cells are that map's)."""
+    collisions = world.collisions if isinstance(world, GazeboWorld) else list(world)
+    z_lo, z_hi = body[0] + ground_clearance, body[1]
+    tri = np.concatenate([c.triangles for c in collisions]) if collisions else np.zeros((0, 3, 3))
+    zs = tri[..., 2]
+    tri = tri[(zs.max(axis=1) >= z_lo) & (zs.min(axis=1) <= z_hi)]
+    if not len(tri):
+        raise ScenarioError("the world has no collision geometry within the robot's body band")
+    xy = tri[..., :2].reshape(-1, 2)
+    lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
+    ax, ay = align
+    ox = ax + math.floor((lo[0] - ax) / resolution + 1e-9) * resolution
+    oy = ay + math.floor((lo[1] - ay) / resolution + 1e-9) * resolution
+    w = math.ceil((hi[0] - ox) / resolution - 1e-9)
+    h = math.ceil((hi[1] - oy) / resolution - 1e-9)
+    return GridInfo(resolution, int(w), int(h), float(ox), float(oy), 0.0)
+
+
+@dataclass(frozen=True)
+class RebuiltWorld:
+    """A Gazebo world rebuilt as a navstack :class:`~sims.world.World` on a grid.
+
+    The world's frame is the Gazebo frame moved by ``-offset``, so that
+    ``sims.ground_truth.world_grid(world, resolution, margin)`` is ``info`` moved the same way:
+    cell (r, c) of a map made in the rebuilt world is cell (r, c) of ``info``.
+    """
+
+    world: World
+    info: GridInfo  #: the Gazebo-frame grid it was rebuilt on
+    offset: tuple[float, float]  #: Gazebo (x, y) = rebuilt world (x, y) + offset
+    margin: float  #: metres of ``info`` either side of the world's area
+    cells: CollisionCells  #: :func:`collision_cells` of the Gazebo world on ``info``
+    counts: dict  #: part and vertex counts
+
+    def grid(self) -> GridInfo:
+        """``info`` in the rebuilt world's frame: ``world_grid(world, resolution, margin)``."""
+        return GridInfo(
+            self.info.resolution, self.info.width, self.info.height, -self.margin, -self.margin
+        )
+
+    def to_gazebo(self, grid):
+        """An ``OccupancyGrid`` on the rebuilt world's grid, placed on ``info`` (same cells)."""
+        import dataclasses
+
+        if grid.info.shape != self.info.shape:
+            raise ValueError(f"grid shape {grid.info.shape} != rebuilt grid {self.info.shape}")
+        return dataclasses.replace(grid, info=self.info, meta=dict(grid.meta))
+
+
+def rebuild_world(
+    world: GazeboWorld,
+    info: GridInfo,
+    free_point: tuple[float, float],
+    *,
+    name: str = "gazebo",
+    margin: float = 0.5,
+    body: tuple[float, float] = BODY_BAND,
+    laser_height: float = LASER_HEIGHT,
+    ground_clearance: float = GROUND_CLEARANCE,
+    max_gap: float = MAX_GAP,
+) -> RebuiltWorld:
+    """A navstack world with the Gazebo world's collision geometry, on grid ``info``
+    (Gazebo frame, ``origin_yaw`` 0; :func:`rebuild_grid` makes one).
+
+    What the laser sees: each collision's cross-section at ``laser_height`` (its closed loops,
+    as :func:`section_cells` fills them) cut into convex pieces (:func:`convex_pieces`), and
+    each open piece of it (a sheet) as a thin strip (:func:`sheet_strips`); these parts span
+    the body band, so the robot hits them too. What only the robot hits: every collidable cell
+    of :func:`collision_cells` that those parts do not cover, tiled into cell-exact rectangles
+    (:func:`mask_rectangles`) whose height range stays clear of the laser: above it where
+    geometry above the laser height meets the cell, else below it. So
+    ``sims.ground_truth.obstacle_cells`` of the rebuilt world is the collidable mask of
+    :func:`collision_cells` plus, at most, cells that a piece's border grazes where no surface
+    is (a joined gap, a sheet's strip); :func:`rebuild_agreement` counts them. Parts are
+    grouped into one item per top-level model (type ``gazebo:<model>``); the hidden
+    rectangles are the item ``gazebo:hidden``. ``free_point`` (Gazebo frame) becomes the
+    world's free point.
+    """
+    if info.origin_yaw != 0.0:
+        raise ValueError("rebuild_world needs a grid with origin_yaw 0")
+    res = info.resolution
+    width, height = info.width * res - 2 * margin, info.height * res - 2 * margin
+    if width <= 0 or height <= 0:
+        raise ValueError(f"grid {info.width} x {info.height} cells is smaller than its margins")
+    offset = (info.origin_x + margin, info.origin_y + margin)
+    z_lo, z_hi = body[0] + ground_clearance, body[1]
+    cells = collision_cells(
+        world,
+        info,
+        body=body,
+        laser_height=laser_height,
+        ground_clearance=ground_clearance,
+        max_gap=max_gap,
+    )
+
+    by_model: dict[str, list[Part]] = {}
+    n_pieces = n_strips = n_vertices = 0
+    for c in world.collisions:
+        zs = c.triangles[..., 2]
+        if not len(zs) or zs.min() > laser_height or zs.max() < laser_height:
+            continue
+        seg = section_segments(_map_xy(c.triangles, info), laser_height)
+        if not len(seg):
+            continue
+        closed, sheet, _ = split_loops(seg, max_gap=max_gap, snap=True)
+        pieces = convex_pieces(closed)
+        strips = sheet_strips(np.concatenate([sheet, lone_segments(closed)]))
+        n_pieces, n_strips = n_pieces + len(pieces), n_strips + len(strips)
+        parts = by_model.setdefault(c.name.split("::")[0], [])
+        for k, poly in enumerate(pieces + strips):
+            pts = poly - margin  # map frame -> rebuilt world frame
+            n_vertices += len(pts)
+            parts.append(
+                Part(
+                    f"{c.name}#{k}",
+                    "polygon",
+                    tuple((float(x), float(y)) for x, y in pts),
+                    z_lo,
+                    z_hi,
+                )
+            )
+    items = [Item(f"gazebo:{m}", (0.0, 0.0, 0.0), parts) for m, parts in by_model.items()]
+
+    rebuilt_info = GridInfo(res, info.width, info.height, -margin, -margin, 0.0)
+    visible = rasterize([p for item in items for p in item.parts], rebuilt_info)
+    hidden = cells.collidable & ~visible
+    tri = np.concatenate([c.triangles for c in world.collisions]) if world.collisions else None
+    above = (
+        rasterize_slab(tri, info, laser_height + _HIDDEN_Z_GAP, z_hi)
+        if tri is not None
+        else np.zeros(info.shape, bool)
+    )
+    hidden_parts = []
+    for label, mask, zr in (
+        ("above", hidden & above, (laser_height + _HIDDEN_Z_GAP, z_hi)),
+        ("below", hidden & ~above, (z_lo, laser_height - _HIDDEN_Z_GAP)),
+    ):
+        for k, (r0, r1, c0, c1) in enumerate(mask_rectangles(mask)):
+            x0, x1 = c0 * res - margin, c1 * res - margin
+            y0, y1 = r0 * res - margin, r1 * res - margin
+            pts = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+            hidden_parts.append(Part(f"hidden_{label}#{k}", "polygon", pts, *zr))
+    if hidden_parts:
+        items.append(Item("gazebo:hidden", (0.0, 0.0, 0.0), hidden_parts))
+
+    fx, fy = free_point
+    rebuilt = World(
+        name=name,
+        category="gazebo",
+        seed=0,
+        width=width,
+        height=height,
+        walls=[],
+        items=items,
+        free_point=(fx - offset[0], fy - offset[1]),
+    )
+    counts = {
+        "visible_pieces": n_pieces,
+        "sheet_strips": n_strips,
+        "visible_vertices": n_vertices,
+        "hidden_rectangles": len(hidden_parts),
+        "parts": n_pieces + n_strips + len(hidden_parts),
+        "items": len(items),
+        "laser_visible_cells_not_covered": int((cells.laser_visible & ~visible).sum()),
+    }
+    return RebuiltWorld(
+        world=rebuilt, info=info, offset=offset, margin=margin, cells=cells, counts=counts
+    )
+
+
+def rebuild_agreement(rebuilt: RebuiltWorld, robot=None) -> dict:
+    """How the rebuilt world's ground truth (``sims.ground_truth``, its laser's parts) agrees
+    with :func:`collision_cells` on the same cells: counts of cells only one side marks, and
+    of those more than one cell (8-connected) from the other side's cells."""
+    from sims.ground_truth import collision_labels, obstacle_cells, world_grid
+    from sims.robot import RobotSpec
+
+    robot = robot or RobotSpec()
+    world, cells = rebuilt.world, rebuilt.cells
+    info = world_grid(world, rebuilt.info.resolution, rebuilt.margin)
+    if info.shape != rebuilt.info.shape:
+        raise ValueError(f"rebuilt world grid {info.shape} != {rebuilt.info.shape}")
+
+    def compare(mine: np.ndarray, theirs: np.ndarray) -> dict:
+        only_mine, only_theirs = mine & ~theirs, theirs & ~mine
+        return {
+            "equal": bool(not only_mine.any() and not only_theirs.any()),
+            "cells": int(theirs.sum()),
+            "only_rebuilt": int(only_mine.sum()),
+            "only_gazebo": int(only_theirs.sum()),
+            "beyond_one_cell": int(
+                (only_mine & ~dilate(theirs, 1)).sum() + (only_theirs & ~dilate(mine, 1)).sum()
+            ),
+        }
+
+    collidable = obstacle_cells(world, info, robot)
+    seen = rasterize([p for p in world.parts() if p.laser_visible(robot.laser.height)], info)
+    labels = collision_labels(world, info, robot)
+    truth = truth_labels(
+        cells.collidable,
+        rebuilt.info,
+        (world.free_point[0] + rebuilt.offset[0], world.free_point[1] + rebuilt.offset[1]),
+        robot.radius,
+    )
+    return {
+        "collidable": compare(collidable, cells.collidable),
+        "laser_visible": compare(seen, cells.laser_visible),
+        "labels_equal": bool(np.array_equal(labels, truth)),
+        "labels_differing_cells": int((labels != truth).sum()),
+    }

@@ -19,6 +19,7 @@ from navstack.errors import NavstackError, ScenarioError
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.mapio import load_map, save_map
 from sims import gazebo
+from sims.geometry import Part, rasterize
 from sims.geometry import box as part_box
 from sims.ground_truth import COLLISION, FREE, IGNORE, collision_labels, grid_to_labels, world_grid
 from sims.world import Item, World
@@ -595,3 +596,201 @@ def test_outside_check_writes_truth_and_finds_the_offset(tmp_path: Path, capsys)
     bad[i + 1 : i + 3] = ["1.0", "3.0"]  # inside the cabinet
     assert mod.main(bad) == 2
     assert "free-point" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- rebuilt worlds
+
+
+def _area(poly: np.ndarray) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _is_convex_ccw(poly: np.ndarray) -> bool:
+    d0 = poly - np.roll(poly, 1, axis=0)
+    d1 = np.roll(poly, -1, axis=0) - poly
+    return bool(np.all(d0[:, 0] * d1[:, 1] - d0[:, 1] * d1[:, 0] > 0))
+
+
+def _loop(pts) -> np.ndarray:
+    pts = np.asarray(pts, float)
+    return np.stack([pts, np.roll(pts, -1, axis=0)], axis=1)
+
+
+def test_convex_pieces_fill_loops_by_the_even_odd_rule() -> None:
+    outer = _loop([[0, 0], [2, 0], [2, 2], [0, 2]])
+    hole = _loop([[0.5, 0.5], [1.5, 0.5], [1.5, 1.5], [0.5, 1.5]])
+    pieces = gazebo.convex_pieces(np.concatenate([outer, hole]))
+    assert all(_is_convex_ccw(p) for p in pieces)
+    assert sum(_area(p) for p in pieces) == pytest.approx(4.0 - 1.0)
+    assert len(pieces) == 4  # below, left, right, above the hole
+    # a 32-gon is convex: one piece of 32 vertices
+    a = np.arange(32) * 2 * np.pi / 32
+    (circle,) = gazebo.convex_pieces(_loop(np.stack([np.cos(a), np.sin(a)], 1)))
+    assert len(circle) == 32 and _area(circle) == pytest.approx(16 * math.sin(2 * np.pi / 32))
+    # two squares overlapping in one loop set: the overlap is outside (even-odd), as
+    # sims.gazebo's own fill has it; the pieces never overlap each other
+    b = _loop([[1, 1], [3, 1], [3, 3], [1, 3]])
+    pieces = gazebo.convex_pieces(np.concatenate([outer, b]))
+    assert sum(_area(p) for p in pieces) == pytest.approx(4 + 4 - 2 * 1)
+    centres = np.zeros((80, 80), bool)  # cells whose centre is inside
+    gazebo._even_odd(centres, np.concatenate([outer, b]), 0.05)
+    met = rasterize([Part("p", "polygon", tuple(map(tuple, p)), 0, 1) for p in pieces], GRID)
+    assert np.array_equal(met[:80, :80] & centres, centres)  # ... the pieces meet them
+    assert not (met[:80, :80] & ~gazebo.dilate(centres, 1)).any()  # and only their borders
+    # crossing segments (a bow tie) are cut where they cross
+    bow = _loop([[0, 0], [2, 2], [2, 0], [0, 2]])
+    pieces = gazebo.convex_pieces(bow)
+    assert all(_is_convex_ccw(p) for p in pieces)
+    assert sum(_area(p) for p in pieces) == pytest.approx(2.0)
+
+
+def _rebuild(tmp_path: Path, body: str, free_point, models=None):
+    world = gazebo.load_world(_world_file(tmp_path, body), [models] if models else [])
+    info = gazebo.rebuild_grid(world)
+    return world, gazebo.rebuild_world(world, info, free_point, name="fixture")
+
+
+def test_the_rebuilt_world_shows_the_laser_the_legs_and_not_the_table_top(tmp_path: Path) -> None:
+    from sims.laser import Laser
+    from sims.physics import Simulator
+    from sims.robot import LaserSpec, RobotSpec
+
+    _, rb = _rebuild(tmp_path, _table(), (2.0, 1.3))
+    world = rb.world
+    seen = [p for p in world.parts() if p.laser_visible(0.30)]
+    hidden = [p for p in world.parts() if not p.laser_visible(0.30)]
+    assert len(seen) == 4 and all(len(p.points) == 32 for p in seen)  # the legs, whole
+    assert rb.counts["visible_pieces"] == 4 and rb.counts["hidden_rectangles"] == len(hidden)
+    assert all(p.robot_collidable(0.0, 1.1) for p in world.parts())
+    assert all(p.z_min > 0.30 for p in hidden)  # the top is above the laser
+    # the world frame is the Gazebo frame moved by the offset; its grid is the rebuilt one's
+    ox, oy = rb.offset
+    assert world.free_point == pytest.approx((2.0 - ox, 1.3 - oy))
+    assert world_grid(world, RES) == rb.grid()
+
+    robot = RobotSpec(laser=LaserSpec(noise_std=0.0))
+    laser = Laser(spec=robot.laser, rng=np.random.default_rng(0))
+    x, y = 2.0 - ox, 1.3 - oy  # in front of the table, facing under its long side
+    scan = laser.scan(Simulator(world=world, robot=robot), (x, y, math.pi / 2))
+    pts = scan.hit_points() + np.array([ox, oy])
+    legs = np.array([(2 + sx * 0.45, 2 + sy * 0.25) for sx in (1, -1) for sy in (1, -1)])
+    d = np.linalg.norm(pts[:, None] - legs[None], axis=-1)
+    assert np.all(d.min(axis=1) < 0.0205)  # every return is on a leg
+    assert set(np.argmin(d, axis=1)) == {0, 1, 2, 3}  # and every leg is seen
+    ahead = np.argmin(np.abs(scan.angles))
+    assert not scan.hit[ahead]  # straight ahead, under the top: nothing
+
+
+def test_the_rebuilt_ground_truth_equals_collision_cells(tmp_path: Path) -> None:
+    """Walls, a turned table, a turned crate, a ball, a hung cabinet (hidden), an open pane and
+    a mesh whose faces are all doubled: the rebuilt world's sims.ground_truth is
+    collision_cells' collidable mask, and its laser sees collision_cells' laser-visible cells."""
+    models = tmp_path / "models"
+    verts = _box_vertices(-0.3, 0.3, -0.2, 0.2, 0.0, 0.3)
+    _model_dir(
+        models,
+        "cabinet",
+        _mesh_link("model://cabinet/meshes/c.dae"),
+        {"meshes/c.dae": _dae(verts, primitive="triangles")},
+    )
+    tri = gazebo.box_triangles((0.4, 0.6, 0.8)) + np.array([0.0, 0.0, 0.4])
+    _model_dir(
+        models,
+        "fridge",
+        _mesh_link("meshes/f.stl"),
+        {"meshes/f.stl": _stl_binary(np.concatenate([tri, tri[:, ::-1]]))},
+    )
+    quad = np.array([[0, 0, 0.0], [0.8, 0, 0.0], [0.8, 0, 1.0], [0, 0, 1.0]])
+    _model_dir(
+        models,
+        "pane",
+        _mesh_link("meshes/p.stl"),
+        {"meshes/p.stl": _stl_binary(np.array([quad[[0, 1, 2]], quad[[0, 2, 3]]]))},
+    )
+    body = (
+        _walls()
+        + _table((3.3, 2.4, 0, 0, 0, 0.3))
+        + _box_model("crate", (1.0, 1.0, 0.5, 0, 0, 0.5), (0.6, 0.4, 1.0))
+        + f'<model name="ball">{_pose((1.0, 3.0, 0.31, 0, 0, 0))}<link name="l">'
+        '<collision name="c"><geometry><sphere><radius>0.31</radius></sphere></geometry>'
+        "</collision></link></model>"
+        + f"<include><uri>model://cabinet</uri>{_pose((2.2, 3.5, 0.4, 0, 0, 0))}</include>"
+        + f"<include><uri>model://fridge</uri>{_pose((4.4, 0.8, 0, 0, 0, 0.2))}</include>"
+        + f"<include><uri>model://pane</uri>{_pose((1.9, 1.52, 0, 0, 0, 0))}</include>"
+    )
+    world, rb = _rebuild(tmp_path, body, (2.5, 1.0), models)
+    # the laser cuts each quad (two triangles) in two segments: the pane's two, and the
+    # fridge's four sides twice over (the even-odd rule leaves it no inside)
+    assert rb.counts["sheet_strips"] == 2 + 2 * 8
+    agreement = gazebo.rebuild_agreement(rb)
+    assert agreement["collidable"]["equal"], agreement
+    assert agreement["laser_visible"]["equal"], agreement
+    assert agreement["labels_equal"]
+
+    from sims.ground_truth import obstacle_cells
+
+    cells = gazebo.collision_cells(world, rb.info)
+    assert np.array_equal(obstacle_cells(rb.world, rb.grid()), cells.collidable)
+    truth = gazebo.truth_labels(cells.collidable, rb.info, (2.5, 1.0))
+    assert np.array_equal(collision_labels(rb.world, rb.grid()), truth)
+    assert cells.hidden.any() and (truth == COLLISION).any()
+
+
+def test_outside_check_navstack_mode_maps_the_rebuilt_world(tmp_path: Path, capsys) -> None:
+    spec = importlib.util.spec_from_file_location(
+        "outside_check", ROOT / "experiments" / "outside_check.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    checkout = tmp_path / "checkout"
+    (checkout / "models").mkdir(parents=True)
+    # wall faces and the cabinet's sides mid-cell: a laser map puts each on one cell
+    body = (
+        _walls(t=0.125)
+        + _table((3.0, 2.0, 0, 0, 0, 0))
+        + _box_model("c", (1.0, 3.0, 0.5, 0, 0, 0), (0.65, 0.65, 1))
+    )
+    _world_file(checkout, body, "room.world")
+    out, results = tmp_path / "out" / "room", tmp_path / "results" / "room"
+    argv = [
+        "--map-source", "navstack", "--world-dir", str(checkout), "--world", "worlds/room.world",
+        "--free-point", "1.0", "1.0", "--out", str(out), "--results", str(results),
+        "--search", "4",
+    ]  # fmt: skip
+    assert mod.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "navstack map" in text and "occupancy only" in text
+    m = json.loads((out / "metrics_navstack.json").read_text())
+    assert m["map_source"] == "navstack" and m["exploration"]["poses"] > 0
+    assert m["rebuild_agreement"]["collidable"]["equal"] and m["rebuild_agreement"]["labels_equal"]
+    best = m["alignment_check"]["best"]  # made in the world's own frame
+    assert (best["dr"], best["dc"]) == (0, 0) and m["alignment_check"]["quadrants_agree"]
+    o = m["occupancy_only"]
+    assert o["n_positive"] > 0 and o["precision"] > 0.9 and 0.5 < o["recall"] < 1.0, o
+    assert m["hidden_collision_cells"] > 0  # the table top's border: the laser cannot map it
+
+    grid, truth_grid, hidden = (
+        load_map(out / f) for f in ("map.yaml", "truth.yaml", "hidden.yaml")
+    )
+    assert grid.info == truth_grid.info == hidden.info  # one grid
+    truth = grid_to_labels(truth_grid)
+    assert m["collision_cells"] == int((truth == COLLISION).sum())
+    for sx, sy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):  # every leg is mapped
+        x, y = 3.0 + sx * 0.45, 2.0 + sy * 0.25  # on a cell corner: in one of four cells
+        near = np.array([[x + dx, y + dy] for dx in (-0.01, 0.01) for dy in (-0.01, 0.01)])
+        rc = grid.info.world_to_cell(near)
+        assert grid.occupied[rc[:, 0], rc[:, 1]].any(), (x, y)
+    edge = grid.info.world_to_cell(np.array([[3.0, 1.725]]))[0]  # the top's border, mid-side
+    assert truth[tuple(edge)] == COLLISION and hidden.occupied[tuple(edge)]
+    assert not grid.occupied[tuple(edge)]  # ... hidden from the laser, so not on the map
+    assert sorted(p.name for p in results.iterdir()) == sorted(mod.NAVSTACK_OUTPUTS)
+    assert (out / "overlay_navstack.png").stat().st_size > 1000
+
+    first = (out / "map.pgm").read_bytes()
+    assert mod.main(argv) == 0  # seeded: the same map again
+    assert (out / "map.pgm").read_bytes() == first
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        mod.main([a for a in argv if a not in ("--map-source", "navstack")])  # repo needs --map
