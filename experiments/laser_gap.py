@@ -4,13 +4,15 @@ For every world of the chosen splits: explore it (``sims.mapping.explore_world``
 ground-truth collision labels (``sims.ground_truth.collision_labels``), and count the COLLISION
 cells the occupancy map shows as FREE or UNKNOWN (``sims.render.missed_cells``): the part of
 the obstacles the learned-collision network must learn. The issue requires at least 15 % in
-every generated room; the script exits 1 when a room falls below ``--min-percent``.
+every generated world (all its rooms together); the script exits 1 when a world falls below
+``--min-percent``.
 
     python experiments/laser_gap.py                      # train val test new, 2 workers
     python experiments/laser_gap.py --splits test --workers 1
+    python experiments/laser_gap.py --splits train --worlds-per-category 20 --out /tmp/g.json
 
-Writes ``--out`` (JSON: per room, per category, overall) and the same path with ``.md`` (a
-markdown table), and prints the table.
+Writes ``--out`` (JSON: per world under ``rooms``, per category, overall) and the same path
+with ``.md`` (a markdown table), and prints the table.
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ def summarise(rooms: list[RoomGap]) -> dict[str, dict]:
 def markdown(summary: dict[str, dict], below: list[RoomGap], min_percent: float) -> str:
     """The summary as a markdown table, plus the rooms under the threshold."""
     lines = [
-        "| category | rooms | mean % missed | min % missed | worst room | pooled % missed |",
+        "| category | worlds | mean % missed | min % missed | worst world | pooled % missed |",
         "|---|---:|---:|---:|---|---:|",
     ]
     for key, s in summary.items():
@@ -107,17 +109,18 @@ def markdown(summary: dict[str, dict], below: list[RoomGap], min_percent: float)
     lines.append("")
     lines.append(
         "% missed: ground-truth COLLISION cells that the explored occupancy map shows as FREE "
-        "or UNKNOWN (sims.render.missed_cells); pooled = all rooms' cells together."
+        "or UNKNOWN (sims.render.missed_cells), per world (all its rooms together); pooled = "
+        "all worlds' cells together."
     )
     if below:
         lines.append("")
         lines.append(
-            f"Rooms under {min_percent:g} %: "
+            f"Worlds under {min_percent:g} %: "
             + ", ".join(f"{r.name} ({r.split}) {r.percent_missed:.1f} %" for r in below)
         )
     else:
         lines.append("")
-        lines.append(f"Every room has at least {min_percent:g} % missed.")
+        lines.append(f"Every world has at least {min_percent:g} % missed.")
     return "\n".join(lines) + "\n"
 
 
@@ -128,6 +131,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--explore-seed", type=int, default=0, help="exploration seed per room")
     p.add_argument("--min-percent", type=float, default=15.0, help="required %% per room")
+    p.add_argument(
+        "--worlds-per-category",
+        type=int,
+        metavar="K",
+        help="the first K seeds of each category's range instead of the splits' own worlds",
+    )
     return p.parse_args(argv)
 
 
@@ -138,7 +147,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from sims.worlds import split_worlds
 
-    jobs = [(s, c, seed, args.explore_seed) for s in args.splits for c, seed in split_worlds(s)]
+    jobs = [
+        (s, c, seed, args.explore_seed)
+        for s in args.splits
+        for c, seed in split_worlds(s, args.worlds_per_category)
+    ]
     t0 = time.perf_counter()
     rooms: list[RoomGap] = []
     if args.workers == 1:
@@ -157,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "splits": args.splits,
+        "worlds_per_category": args.worlds_per_category,
         "explore_seed": args.explore_seed,
         "min_percent": args.min_percent,
         "seconds": round(seconds, 1),
@@ -167,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(payload, indent=1) + "\n")
     args.out.with_suffix(".md").write_text(table)
     print(table)
-    print(f"{len(rooms)} rooms in {seconds:.0f} s -> {args.out}, {args.out.with_suffix('.md')}")
+    print(f"{len(rooms)} worlds in {seconds:.0f} s -> {args.out}, {args.out.with_suffix('.md')}")
     return 1 if below else 0
 
 

@@ -9,7 +9,7 @@ import os
 from navstack.learning.dataset import MANIFEST
 from sims.collection import collect
 from sims.driving import CollectionParams
-from sims.worlds import SPLIT_COUNTS
+from sims.worlds import SPLIT_COUNTS, split_worlds
 
 
 def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,6 +21,12 @@ def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
         help="world split to collect in (default train)",
     )
     parser.add_argument("--out", required=True, help="dataset directory to write")
+    parser.add_argument(
+        "--worlds-per-category",
+        type=int,
+        metavar="K",
+        help="the first K seeds (1-100) of each category's range instead of the split's worlds",
+    )
     parser.add_argument(
         "--examples",
         type=int,
@@ -65,6 +71,9 @@ def run_collect(args: argparse.Namespace) -> int:
         seed=args.seed,
         overwrite=args.overwrite,
         resume=args.resume,
+        worlds=None
+        if args.worlds_per_category is None
+        else split_worlds(args.split, args.worlds_per_category),
         params=params,
         progress=not args.no_progress,
     )

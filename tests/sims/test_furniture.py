@@ -17,12 +17,20 @@ SEEDS = range(40)
 MUST_HAVE = (
     "table", "pedestal_table", "chair", "office_chair", "desk", "coffee_table", "sofa", "bed",
     "wardrobe", "shelf", "kitchen_counter", "bar_stool", "sink", "glass_partition",
+    "wall_table", "console", "bench", "side_table", "stool", "low_platform", "ottoman",
+    "low_bed", "open_rack", "kitchen_island", "counter", "wall_cabinet", "corner_desk",
+    "high_table", "leg_desk", "shower", "door", "glass_door",
+)  # fmt: skip
+#: Everything one sits at or puts things on: together they span 0.4 to 2.4 m.
+TABLES_AND_DESKS = (
+    "table", "dining_table", "pedestal_table", "side_table", "wall_table", "console",
+    "coffee_table", "desk", "leg_desk", "corner_desk", "high_table",
 )  # fmt: skip
 
 #: Realistic (width, depth, overall height) ranges in metres per type, wide enough for any
 #: real product, narrow enough to catch a unit or sign slip.
 SIZES: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]] = {
-    "table": ((1.0, 2.2), (0.6, 1.0), (0.70, 0.80)),
+    "table": ((0.6, 2.4), (0.6, 1.0), (0.70, 0.80)),
     "dining_table": ((0.7, 1.3), (0.7, 1.3), (0.70, 0.80)),
     "pedestal_table": ((0.6, 1.1), (0.6, 1.1), (0.70, 0.80)),
     "chair": ((0.38, 0.55), (0.38, 0.55), (0.75, 1.0)),
@@ -43,6 +51,24 @@ SIZES: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, fl
     "glass_partition": ((0.8, 2.0), (0.005, 0.05), (1.8, 2.5)),
     "sideboard": ((0.9, 2.0), (0.35, 0.55), (0.5, 0.9)),
     "fridge": ((0.55, 0.8), (0.55, 0.75), (1.5, 2.0)),
+    "wall_table": ((0.6, 2.4), (0.4, 0.5), (0.70, 0.80)),
+    "console": ((0.7, 1.7), (0.25, 0.4), (0.74, 0.9)),
+    "bench": ((0.9, 2.1), (0.28, 0.5), (0.4, 0.5)),
+    "side_table": ((0.38, 0.62), (0.3, 0.62), (0.4, 0.7)),
+    "stool": ((0.28, 0.42), (0.28, 0.42), (0.43, 0.7)),
+    "low_platform": ((0.5, 2.2), (0.4, 1.6), (0.05, 0.29)),
+    "ottoman": ((0.35, 0.75), (0.35, 0.75), (0.1, 0.29)),
+    "low_bed": ((0.85, 2.0), (1.9, 2.2), (0.15, 0.29)),
+    "open_rack": ((0.5, 1.5), (0.25, 0.5), (0.75, 2.0)),
+    "kitchen_island": ((1.0, 2.5), (0.85, 1.3), (0.85, 0.95)),
+    "counter": ((1.0, 2.5), (0.6, 1.05), (0.95, 1.1)),
+    "wall_cabinet": ((0.35, 1.3), (0.15, 0.45), (0.65, 1.15)),
+    "corner_desk": ((1.1, 1.9), (0.9, 1.7), (0.70, 0.80)),
+    "high_table": ((0.55, 0.85), (0.55, 0.85), (0.95, 1.1)),
+    "leg_desk": ((0.7, 1.9), (0.55, 0.85), (0.70, 0.80)),
+    "shower": ((0.75, 1.05), (0.75, 1.05), (1.8, 2.2)),
+    "door": ((0.75, 1.3), (0.02, 0.06), (1.9, 2.1)),
+    "glass_door": ((0.75, 1.3), (0.01, 0.05), (1.9, 2.2)),
 }
 
 
@@ -234,3 +260,181 @@ def test_same_generator_state_builds_the_same_item(type_name: str) -> None:
     a = build(type_name, np.random.default_rng(7))
     b = build(type_name, np.random.default_rng(7))
     assert a == b
+
+
+# -- the types that make the worlds like real buildings ---------------------------------------
+
+
+def _local_y(p: Part) -> float:
+    return p.centre[1]
+
+
+def test_tables_and_desks_span_0_4_to_2_4_metres_across_the_catalogue() -> None:
+    widths = [b.width for t in TABLES_AND_DESKS for b in _instances(t)]
+    assert min(widths) <= 0.45 and max(widths) >= 2.3
+    assert min(widths) >= 0.4 - 1e-9 and max(widths) <= 2.4 + 1e-9
+
+
+def test_wall_table_is_shallow_and_its_back_legs_are_flush_with_its_back_edge() -> None:
+    for b in _instances("wall_table"):
+        assert 0.4 <= b.depth <= 0.5
+        legs = sorted(_named(b, "leg"), key=_local_y)
+        assert len(legs) == 4 and all(_visible(p) for p in legs)
+        for leg in legs[:2]:  # against a wall these merge with it in the map
+            assert leg.bbox()[1] == pytest.approx(-b.depth / 2, abs=1e-9)
+        for leg in legs[2:]:
+            assert leg.bbox()[3] < b.depth / 2 - 0.01
+        (top,) = _named(b, "top")
+        assert not _visible(top) and _collidable(top)
+
+
+def test_console_is_a_narrow_wall_table_on_thin_legs() -> None:
+    legs_seen = set()
+    for b in _instances("console"):
+        assert b.depth <= 0.4
+        legs = _named(b, "leg")
+        legs_seen.add(len(legs))
+        for leg in legs:
+            assert _visible(leg) and leg.radius <= 0.02
+        if len(legs) == 2:  # no back legs: a rail on the wall, above the laser, carries it
+            (rail,) = _named(b, "rail")
+            assert not _visible(rail) and _collidable(rail)
+            assert rail.bbox()[1] == pytest.approx(-b.depth / 2)
+        (top,) = _named(b, "top")
+        assert not _visible(top) and _collidable(top)
+    assert legs_seen == {2, 4}
+
+
+def test_bench_seat_is_unseen_over_supports_the_laser_sees() -> None:
+    kinds = set()
+    for b in _instances("bench"):
+        (seat,) = _named(b, "seat")
+        assert not _visible(seat) and _collidable(seat) and LASER_H < seat.z_min < 0.5
+        supports = [p for p in b.parts if p.name.startswith(("leg", "panel"))]
+        assert supports and all(_visible(p) for p in supports)
+        kinds.add(supports[0].name.split("_")[0])
+        for p in b.parts:
+            if p.name == "shoe_shelf":  # some have one, below the laser
+                assert p.z_max < LASER_H and _collidable(p)
+    assert kinds == {"leg", "panel"}
+
+
+def test_stool_shows_only_thin_legs_and_hides_its_seat_and_footrest() -> None:
+    for b in _instances("stool"):
+        visible = [p for p in b.parts if _visible(p)]
+        assert visible and all(p.name.startswith("leg") and p.radius <= 0.015 for p in visible)
+        for p in b.parts:
+            assert _collidable(p)
+            if p.name.startswith("footrest"):
+                assert p.z_max < LASER_H
+
+
+@pytest.mark.parametrize("type_name", ["low_platform", "ottoman", "low_bed"])
+def test_low_furniture_is_hit_but_lies_entirely_below_the_laser(type_name: str) -> None:
+    for b in _instances(type_name):
+        for p in b.parts:
+            assert p.z_max < LASER_H and not _visible(p) and _collidable(p), p.name
+
+
+def test_open_rack_has_a_gap_at_laser_height_where_only_thin_posts_stand() -> None:
+    for b in _instances("open_rack"):
+        visible = [p for p in b.parts if _visible(p)]
+        assert [p.name for p in visible] == [f"post_{i}" for i in range(4)]
+        assert all(_width(p) <= 0.03 for p in visible)
+        boards = _named(b, "board")
+        below = [p for p in boards if p.z_max < LASER_H]
+        above = [p for p in boards if p.z_min > LASER_H]
+        assert len(below) == 1 and above and len(below) + len(above) == len(boards)
+        # The robot hits the bottom shelf and the first one over the laser plane.
+        assert _collidable(below[0]) and _collidable(min(above, key=lambda p: p.z_min))
+
+
+def test_kitchen_island_worktop_overhangs_the_bar_side_over_cabinets_it_sees() -> None:
+    for b in _instances("kitchen_island"):
+        (cab,) = _named(b, "cabinets")
+        (top,) = _named(b, "worktop")
+        assert _visible(cab) and not _visible(top) and _collidable(top)
+        assert top.bbox()[3] - cab.bbox()[3] >= 0.25  # knee space at the front
+        assert cab.bbox()[1] - top.bbox()[1] <= 0.05
+
+
+def test_counter_top_overhangs_its_body_at_the_front_just_below_the_robots_top() -> None:
+    for b in _instances("counter"):
+        (body,) = _named(b, "body")
+        (top,) = _named(b, "top")
+        assert _visible(body) and not _visible(top) and _collidable(top)
+        assert top.z_max <= ROBOT.body_z_max
+        assert top.bbox()[3] - body.bbox()[3] >= 0.2
+
+
+def test_wall_cabinet_is_hit_but_never_seen() -> None:
+    for b in _instances("wall_cabinet"):
+        (body,) = b.parts
+        assert not _visible(body) and _collidable(body) and body.z_min > LASER_H
+
+
+def test_corner_desk_is_an_l_of_unseen_tops_on_supports_the_laser_sees() -> None:
+    sides = set()
+    for b in _instances("corner_desk"):
+        (main,) = _named(b, "top_main")
+        (ret,) = _named(b, "top_return")
+        for top in (main, ret):
+            assert not _visible(top) and _collidable(top)
+        assert _width(main) == pytest.approx(b.width)
+        # The return runs along one side from the main top to the front of the footprint.
+        side = b.params["return_side"]
+        sides.add(side)
+        assert (ret.bbox()[0] if side < 0 else ret.bbox()[2]) == pytest.approx(side * b.width / 2)
+        assert ret.bbox()[1] == pytest.approx(main.bbox()[3])
+        assert ret.bbox()[3] == pytest.approx(b.depth / 2)
+        supports = [p for p in b.parts if _visible(p)]
+        assert {p.name for p in supports} == {"panel_end", "panel_return", "leg_corner"}
+    assert sides == {-1.0, 1.0}
+
+
+def test_high_table_top_sits_above_the_laser_on_one_column() -> None:
+    for b in _instances("high_table"):
+        assert [p.name for p in b.parts if _visible(p)] == ["column"]
+        (top,) = _named(b, "top")
+        assert top.z_min > 0.9 and _collidable(top)
+
+
+def test_leg_desk_shows_four_thin_legs_and_hides_its_top_and_modesty_panel() -> None:
+    for b in _instances("leg_desk"):
+        assert [p.name for p in b.parts if _visible(p)] == [f"leg_{i}" for i in range(4)]
+        assert all(_width(p) <= 0.06 for p in _named(b, "leg"))
+        for p in _named(b, "top") + _named(b, "modesty_panel"):
+            assert not _visible(p) and _collidable(p)
+
+
+def test_shower_tray_is_below_the_laser_and_its_screen_is_glass() -> None:
+    for b in _instances("shower"):
+        (tray,) = _named(b, "tray")
+        (screen,) = _named(b, "screen")
+        assert tray.z_max < LASER_H and _collidable(tray)
+        assert screen.transparent and _collidable(screen) and not _visible(screen)
+        # The screen starts at the side that goes against a wall and leaves an entrance.
+        x0, _, x1, _ = screen.bbox()
+        side = b.params["screen_side"]
+        assert (x0 if side < 0 else x1) == pytest.approx(side * b.width / 2)
+        assert x1 - x0 < 0.75 * b.width
+
+
+def test_door_leaf_is_seen_whole_and_a_glass_door_only_by_its_frame() -> None:
+    for b in _instances("door"):
+        assert all(_visible(p) and _collidable(p) for p in b.parts)
+    framed = set()
+    for b in _instances("glass_door"):
+        (leaf,) = _named(b, "leaf")
+        assert leaf.transparent and _collidable(leaf)
+        visible = [p.name for p in b.parts if _visible(p)]
+        framed.add(bool(visible))
+        assert visible in ([], ["stile_0", "stile_1"])
+    assert framed == {True, False}
+
+
+@pytest.mark.parametrize("type_name", ["door", "glass_door"])
+def test_door_leaves_are_built_to_the_doorways_width(type_name: str) -> None:
+    b = CATALOGUE[type_name].build(np.random.default_rng(0), width=0.93)
+    assert b.width == pytest.approx(0.93)
+    assert max(p.bbox()[2] for p in b.parts) == pytest.approx(0.93 / 2)
