@@ -42,6 +42,22 @@ def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="collection seed (default 0)")
     parser.add_argument("--resolution", type=float, default=0.05, help="map resolution [m/cell]")
     parser.add_argument(
+        "--approach-free",
+        type=int,
+        default=0,
+        metavar="N",
+        help="per bump, N free examples at the impact point 2-30 cm earlier on the drive "
+        "(default 0: the paper's labels)",
+    )
+    parser.add_argument(
+        "--shell-free",
+        type=int,
+        default=0,
+        metavar="N",
+        help="per second of driving, N free points on the front half of the robot's shell, "
+        "for drives that graze furniture (default 0)",
+    )
+    parser.add_argument(
         "--time-cap",
         type=float,
         default=20.0,
@@ -62,7 +78,12 @@ def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_collect(args: argparse.Namespace) -> int:
     """``navstack collect``: collect, then print a one-line summary."""
-    params = CollectionParams(resolution=args.resolution, time_cap=args.time_cap)
+    params = CollectionParams(
+        resolution=args.resolution,
+        time_cap=args.time_cap,
+        approach_free=args.approach_free,
+        shell_free=args.shell_free,
+    )
     out = collect(
         args.split,
         args.out,
