@@ -261,6 +261,9 @@ class Navigator:
         self._cmd = (0.0, 0.0, True)
 
     def give_up(self, reason: str) -> None:
+        if reason == "recoveries_exhausted" and self.state.reason:
+            # say what kept failing: the planner's or the controller's last reason
+            reason = f"{reason}: {self.state.reason}"
         self.state.status = "failed"
         self.state.reason = reason
         self._cmd = (0.0, 0.0, True)

@@ -19,8 +19,11 @@ layer's memory (:meth:`LearnedLayer.state`), carried across runs and restarts.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import threading
+import weakref
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,6 +148,31 @@ def scores_to_costs(
         costs[known] = cost[known].astype(np.uint8)
     costs[known & (s > threshold)] = LETHAL_OBSTACLE
     return costs
+
+
+#: Whole-map segmentations by (map, model, settings), shared by the learned layers of a process:
+#: a robot that restarts its navigator, or a benchmark that drives one map many times, never
+#: segments the same map with the same network twice.
+_SEGMENTATIONS: OrderedDict[tuple, np.ndarray] = OrderedDict()
+_SEGMENTATION_CACHE_SIZE = 8
+_MODEL_FINGERPRINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _fingerprint(trinary: np.ndarray, info: GridInfo) -> str:
+    return hashlib.sha1(repr(info).encode() + np.ascontiguousarray(trinary).tobytes()).hexdigest()
+
+
+def _model_fingerprint(model) -> str:
+    """A digest of the network's weights (kept per network object: weights never change in
+    place here, a fine-tune makes a new network)."""
+    fp = _MODEL_FINGERPRINTS.get(model)
+    if fp is None:
+        h = hashlib.sha1(type(model).__name__.encode())
+        for name, t in model.state_dict().items():
+            h.update(name.encode())
+            h.update(t.detach().cpu().contiguous().numpy().tobytes())
+        fp = _MODEL_FINGERPRINTS[model] = h.hexdigest()
+    return fp
 
 
 class LearnedLayer(CostLayer):
@@ -352,15 +380,31 @@ class LearnedLayer(CostLayer):
         from navstack.learning.segmentation import segment_map
 
         grid = self._grid
-        seg = segment_map(
-            grid,
-            self.model,
+        trinary = grid.trinary()
+        dtype = "bf16" if self.params.bf16 else "float32"
+        key = (
+            _fingerprint(trinary, grid.info),
+            _model_fingerprint(self.model),
             self._model_resolution,
-            orientations=self.params.orientations,
-            dtype="bf16" if self.params.bf16 else "float32",
+            self.params.orientations,
+            dtype,
         )
-        self._trinary = grid.trinary()
-        self._set_probabilities(seg.data, None)
+        probs = _SEGMENTATIONS.get(key)
+        if probs is None:
+            probs = segment_map(
+                grid,
+                self.model,
+                self._model_resolution,
+                orientations=self.params.orientations,
+                dtype=dtype,
+            ).data
+            _SEGMENTATIONS[key] = probs
+            while len(_SEGMENTATIONS) > _SEGMENTATION_CACHE_SIZE:
+                _SEGMENTATIONS.popitem(last=False)
+        else:
+            _SEGMENTATIONS.move_to_end(key)
+        self._trinary = trinary
+        self._set_probabilities(probs.copy(), None)
 
     def _segment_changed(self, trinary: np.ndarray, changed: np.ndarray) -> None:
         """Re-segment only the cells the changed ones can influence (the receptive field)."""

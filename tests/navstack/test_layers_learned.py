@@ -371,3 +371,25 @@ def test_the_robot_slows_down_near_unproven_predictions_only():
 def test_confirmation_settings_out_of_range_are_refused_by_name(key, value):
     with pytest.raises(ConfigError, match=key):
         LearnedParams(**{key: value})
+
+
+def test_the_same_map_and_network_are_segmented_once_per_process(monkeypatch):
+    calls = []
+    real = segmentation.segment_map
+
+    def spy(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(segmentation, "segment_map", spy)
+    grid, model = cluttered(seed=5), random_model(3)
+    first, second = _layer(model, orientations=4), _layer(model, orientations=4)
+    first.on_map(grid)
+    second.on_map(OccupancyGrid(grid.info, grid.data.copy()))  # equal map, new object
+    assert len(calls) == 1
+    np.testing.assert_array_equal(first.probabilities, second.probabilities)
+    second.probabilities[0, 0] = -1.0  # each layer owns its copy
+    assert first.probabilities[0, 0] != -1.0
+    other = random_model(4)  # other weights: segmented anew
+    _layer(other, orientations=4).on_map(grid)
+    assert len(calls) == 2

@@ -249,7 +249,7 @@ def enclosed():
 def test_a_goal_enclosed_by_walls_ends_as_failed_with_a_reason(enclosed):
     nav, _ = enclosed
     assert nav.state.status == "failed"
-    assert nav.state.reason == "recoveries_exhausted"
+    assert nav.state.reason == "recoveries_exhausted: no_path"
     assert nav.state.recoveries == nav.params.max_recoveries
     names = {name for _, name in nav.state.fired}
     assert {"CountRecovery", "ClearObstacleLayer", "Spin", "Wait"} <= names

@@ -384,7 +384,7 @@ def test_an_unreachable_goal_is_a_recorded_failed_run(tmp_path):
     result = run_scenario(spec, base=base, out=tmp_path / "out", progress=False)
     (rec,) = result.records
     assert rec.outcome == "gave_up"
-    assert rec.reason == "recoveries_exhausted"
+    assert rec.reason == "recoveries_exhausted: no_path"  # and says why it kept failing
     assert not rec.reached_goal
     line = json.loads((tmp_path / "out" / "runs.jsonl").read_text())
     assert line["outcome"] == "gave_up" and line["reached_goal"] is False
