@@ -26,6 +26,7 @@ import py_trees
 from py_trees.common import Status
 
 from navstack.errors import FieldError
+from navstack.limits import check_finite_fields
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,7 @@ class BehaviorParams:
     progress_timeout: float = 10.0
 
     def __post_init__(self) -> None:
+        check_finite_fields(self)
         for key in (
             "backup_distance",
             "backup_speed",
@@ -183,6 +185,8 @@ class FollowPath(_Leaf):
 
 class CountRecovery(_Leaf):
     def update(self) -> Status:
+        if not self.ctx.active():  # given up already (a goal outside the map, say)
+            return Status.FAILURE
         if self.ctx.recoveries >= self.ctx.params.max_recoveries:
             self.ctx.give_up("recoveries_exhausted")
             return Status.FAILURE

@@ -11,17 +11,10 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from navstack.argtypes import bounded_float, orientations, positive_int, seed_int
 from navstack.errors import NavstackError
 
 Handler = Callable[[argparse.Namespace], int]
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
 
 
 def _cmd_world(args: argparse.Namespace) -> int:
@@ -61,8 +54,13 @@ def _add_world(sub) -> None:
         "world.json, occupancy.yaml/.pgm, collision.yaml/.pgm and world.png.",
     )
     p.add_argument("--category", default="office", choices=CATEGORIES + NAMED_WORLDS)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--resolution", type=float, default=0.05, help="map resolution [m/cell]")
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument(
+        "--resolution",
+        type=bounded_float(0.01, 1.0),
+        default=0.05,
+        help="map resolution [m/cell], 0.01 to 1",
+    )
     p.add_argument("--out", default="out/world", help="output directory")
     p.set_defaults(handler=_cmd_world)
 
@@ -88,6 +86,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         out=out,
         animate=args.animate,
         progress=not args.quiet,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        source=str(args.scenario),
     )
     print(format_table(result.records, result.summary))
     memory = ", memory.npz" if spec.memory.across_runs else ""
@@ -106,13 +107,26 @@ def _add_run(sub) -> None:
     p.add_argument("scenario", help="scenario YAML, e.g. scenarios/fig1_office.yaml")
     p.add_argument("--config", help="stack config YAML (default: the scenario's 'config')")
     p.add_argument("--runs", type=positive_int, help="number of runs (default: the scenario's)")
-    p.add_argument("--seed", type=int, help="scenario seed (default: the scenario's)")
+    p.add_argument("--seed", type=seed_int, help="scenario seed (default: the scenario's)")
     p.add_argument("--out", help="output directory (default: out/<scenario name>)")
     p.add_argument(
         "--memory",
         help="start from the robot's memory saved by an earlier run (OUT/memory.npz)",
     )
     p.add_argument("--animate", action="store_true", help="also write a GIF per run")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the interrupted set of runs in --out (same files as an uninterrupted "
+        "set; more --runs extend it)",
+    )
+    again.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="start afresh in an --out that holds earlier outputs (its experience.jsonl is "
+        "kept aside as experience-K.jsonl)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_run)
 
@@ -194,7 +208,7 @@ def _add_train(sub) -> None:
     p.add_argument("--val", help="validation dataset (AP after each epoch)")
     p.add_argument("--epochs", type=positive_int, default=10)
     p.add_argument("--batch-size", type=positive_int, default=32)
-    p.add_argument("--lr", type=float, default=0.025)
+    p.add_argument("--lr", type=bounded_float(1e-12, 1e3), default=0.025)
     p.add_argument(
         "--patience",
         type=int,
@@ -209,7 +223,7 @@ def _add_train(sub) -> None:
         help="calibrate on the validation maps (default on when they have ground truth)",
     )
     p.add_argument("--examples", type=int, default=0, help="seeded subset size (0 = all)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
         "--bf16",
         action=argparse.BooleanOptionalAction,
@@ -229,7 +243,23 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from navstack.learning.scoring import score_map
     from navstack.mapio import load_map, save_map
 
+    out = Path(args.out)
+    if out.suffix not in (".yaml", ".yml"):
+        out = out.with_suffix(".yaml")
     grid = load_map(args.map)
+    outputs = [
+        out,
+        out.with_suffix(".png"),
+        out.with_suffix(".npy"),
+        out.with_suffix(".heatmap.png"),
+    ]
+    inputs = {Path(args.map).resolve(), Path(grid.meta["image"]).resolve()}
+    for path in outputs:
+        if path.resolve() in inputs:
+            raise NavstackError(
+                f"{args.map}: --out {args.out} would overwrite the input map ({path}); "
+                "choose another --out"
+            )
     model, cfg = load_checkpoint(args.model or BUNDLED_MODEL)
     scores = score_map(
         grid,
@@ -239,9 +269,6 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         orientations=args.orientations,
         raw=args.raw,
     )
-    out = Path(args.out)
-    if out.suffix not in (".yaml", ".yml"):
-        out = out.with_suffix(".yaml")
     out.parent.mkdir(parents=True, exist_ok=True)
     save_map(
         OccupancyGrid(info=grid.info, data=scores, occupied_thresh=1.0, free_thresh=0.0),
@@ -266,10 +293,27 @@ def _heatmap(grid, probs, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.transforms import Affine2D
 
-    w, h = grid.info.size_m
-    ext = (grid.info.origin_x, grid.info.origin_x + w, grid.info.origin_y, grid.info.origin_y + h)
-    fig, ax = plt.subplots(figsize=(7, 7 * h / max(w, 1e-9) + 0.5))
+    info = grid.info
+    w, h = info.size_m
+    ox, oy = info.origin_x, info.origin_y
+    ext = (ox, ox + w, oy, oy + h)
+    # the map frame is rotated by the origin's yaw about the origin (ROS map semantics)
+    corners = info.cell_to_world(
+        np.array(
+            [
+                [-0.5, -0.5],
+                [-0.5, info.width - 0.5],
+                [info.height - 0.5, -0.5],
+                [info.height - 0.5, info.width - 0.5],
+            ]
+        )
+    )
+    (x0, y0), (x1, y1) = corners.min(axis=0), corners.max(axis=0)
+    bw, bh = x1 - x0, y1 - y0
+    fig, ax = plt.subplots(figsize=(7, 7 * bh / max(bw, 1e-9) + 0.5))
+    rotate = Affine2D().rotate_around(ox, oy, info.origin_yaw) + ax.transData
     ax.imshow(
         np.where(grid.occupied, 0.0, 1.0),
         cmap="gray",
@@ -278,6 +322,7 @@ def _heatmap(grid, probs, path: Path) -> None:
         vmin=0,
         vmax=1,
         interpolation="nearest",
+        transform=rotate,
     )
     im = ax.imshow(
         np.ma.masked_invalid(probs),
@@ -288,7 +333,11 @@ def _heatmap(grid, probs, path: Path) -> None:
         vmax=1,
         alpha=0.75,
         interpolation="nearest",
+        transform=rotate,
     )
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
     fig.colorbar(im, ax=ax, label="collision probability")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -309,7 +358,7 @@ def _add_segment(sub) -> None:
     p.add_argument("map", help="ROS map yaml")
     p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
     p.add_argument("--out", required=True, help="output yaml path")
-    p.add_argument("--orientations", type=positive_int, default=8)
+    p.add_argument("--orientations", type=orientations, default=8, help="1 to 64 (default 8)")
     p.add_argument(
         "--raw", action="store_true", help="the network's probability, uncalibrated and unfused"
     )
@@ -431,7 +480,7 @@ def _add_retrain(sub) -> None:
     )
     p.add_argument("--val", help="validation dataset")
     p.add_argument("--epochs", type=positive_int, default=10)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(handler=_cmd_retrain)
@@ -468,8 +517,16 @@ _COMMANDS: list[Callable] = [
 ]
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line too (exit status 2)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        print(f"{self.prog}: error: {message.splitlines()[0][:300]}", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="navstack",
         description="2D navigation with a learned-collision costmap layer, and its simulator.",
     )

@@ -17,6 +17,7 @@ from navstack.behavior import BehaviorParams
 from navstack.costmap import COMBINATIONS, Combination, LayeredCostmap, create_layer, layer_class
 from navstack.errors import ConfigError, FieldError
 from navstack.grid import OccupancyGrid
+from navstack.limits import check_finite_fields, quote
 from navstack.planning.dijkstra import PlannerParams
 from navstack.planning.dwa import DwaParams
 from navstack.planning.smoother import SmootherParams
@@ -53,7 +54,7 @@ class PluginConfig:
         """Parse ``{name, type, enabled?, combination?, **params}``; params by the layer class."""
         if not isinstance(data, Mapping):
             raise ConfigError(
-                f"{locate(source, path)}: expected a mapping with 'type', got {data!r}"
+                f"{locate(source, path)}: expected a mapping with 'type', got {quote(data)}"
             )
         if "type" not in data:
             raise ConfigError(f"{locate(source, join_path(path, 'type'))}: missing key")
@@ -122,6 +123,7 @@ class CostmapConfig:
         return self.robot_radius + self.footprint_padding
 
     def __post_init__(self) -> None:
+        check_finite_fields(self)
         if not self.robot_radius > 0:
             raise FieldError("robot_radius", f"must be > 0, got {self.robot_radius}")
         if not self.footprint_padding >= 0:
@@ -131,7 +133,7 @@ class CostmapConfig:
         names = [p.name for p in self.plugins]
         for i, n in enumerate(names):
             if n in names[:i]:
-                raise FieldError(f"plugins[{i}].name", f"{n!r} is used twice")
+                raise FieldError(f"plugins[{i}].name", f"{quote(n)} is used twice")
 
 
 @dataclass(frozen=True)

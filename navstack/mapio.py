@@ -36,6 +36,8 @@ from PIL import Image, UnidentifiedImageError
 from navstack.errors import MapFormatError
 from navstack.fileio import write_temp
 from navstack.grid import GridInfo, OccupancyGrid
+from navstack.limits import MAX_COORDINATE, MAX_IMAGE_PIXELS, MAX_YAML_BYTES, quote
+from navstack.schema import YamlProblem, load_yaml, read_text_file
 
 MapMode = Literal["trinary", "scale", "raw"]
 ImageFormat = Literal["pgm", "png"]
@@ -74,19 +76,45 @@ def read_image(path: str | os.PathLike[str]) -> np.ndarray:
 
     Channels are 1 (grey), 2 (grey + alpha), 3 (RGB) or 4 (RGBA); palette and other colour
     modes are converted to RGB(A). 16-bit images come back as uint16 (full scale 65535).
-    Raises MapFormatError naming the file when it is missing or cannot be decoded.
+    Raises MapFormatError naming the file when it is missing, cannot be decoded, or its
+    header claims more than MAX_IMAGE_PIXELS pixels (checked before decoding).
     """
     path = Path(path)
+    name = _short(path)
     try:
-        with Image.open(path) as im:
-            im.load()
-            return _pixels(im)
+        if path.is_dir():
+            raise MapFormatError(f"{name}: is a folder, not an image file")
+        with warnings.catch_warnings():
+            # our own limit is far below Pillow's bomb warning, and is checked first
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as im:
+                cols, rows = im.size
+                if cols * rows > MAX_IMAGE_PIXELS:
+                    raise MapFormatError(
+                        f"{name}: image of {cols} x {rows} pixels is over the limit of "
+                        f"{MAX_IMAGE_PIXELS} pixels"
+                    )
+                im.load()
+                return _pixels(im)
     except FileNotFoundError as e:
-        raise MapFormatError(f"{path}: image file not found") from e
+        raise MapFormatError(f"{name}: image file not found") from e
+    except Image.DecompressionBombError:
+        raise MapFormatError(
+            f"{name}: image header claims more pixels than the limit of {MAX_IMAGE_PIXELS} pixels"
+        ) from None
     except UnidentifiedImageError as e:
-        raise MapFormatError(f"{path}: cannot read image (not a PGM, PNG or other image)") from e
-    except (OSError, SyntaxError, ValueError) as e:
-        raise MapFormatError(f"{path}: cannot read image ({e})") from e
+        raise MapFormatError(f"{name}: cannot read image (not a PGM, PNG or other image)") from e
+    except MapFormatError:
+        raise
+    except Exception as e:  # Pillow fails in many ways on damaged or hostile files
+        text = str(e).splitlines()[0][:200] if str(e) else type(e).__name__
+        raise MapFormatError(f"{name}: cannot read image ({text})") from None
+
+
+def _short(path: Path) -> str:
+    """A path for an error message: at most 200 characters (a name comes from the file)."""
+    text = str(path)
+    return text if len(text) <= 200 else text[:200] + "..."
 
 
 def _pixels(im: Image.Image) -> np.ndarray:
@@ -151,7 +179,7 @@ def _occupancy(
 
 
 def _fail(yaml_path: Path, key: str, expected: str, value: object) -> MapFormatError:
-    return MapFormatError(f"{yaml_path}: '{key}' must be {expected}, got {value!r}")
+    return MapFormatError(f"{yaml_path}: '{key}' must be {expected}, got {quote(value)}")
 
 
 def _number(yaml_path: Path, key: str, value: object, expected: str) -> float:
@@ -160,7 +188,7 @@ def _number(yaml_path: Path, key: str, value: object, expected: str) -> float:
         raise _fail(yaml_path, key, expected, value)
     try:
         f = float(value)
-    except ValueError:
+    except (ValueError, OverflowError):
         raise _fail(yaml_path, key, expected, value) from None
     if not math.isfinite(f):
         raise _fail(yaml_path, key, expected, value)
@@ -185,24 +213,21 @@ def _check_mode(path: Path, mode: object, key: str = "mode") -> str:
     if isinstance(mode, str):
         close = difflib.get_close_matches(mode.lower(), MODES, n=1)
         hint = f" (did you mean {close[0]}?)" if close else ""
-    raise MapFormatError(f"{path}: '{key}' must be one of {', '.join(MODES)}, got {mode!r}{hint}")
+    raise MapFormatError(
+        f"{path}: '{key}' must be one of {', '.join(MODES)}, got {quote(mode)}{hint}"
+    )
 
 
 def _read_yaml(yaml_path: Path) -> _MapYaml:
     """Parse and validate a map yaml; every problem is a one-line MapFormatError."""
+    if not yaml_path.exists() and not yaml_path.is_symlink():
+        raise MapFormatError(f"{yaml_path}: map yaml not found")
+    text = read_text_file(yaml_path, "map yaml", MapFormatError, MAX_YAML_BYTES)
     try:
-        text = yaml_path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MapFormatError(f"{yaml_path}: map yaml not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise MapFormatError(f"{yaml_path}: cannot read map yaml ({e})") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(e, "problem", None) or type(e).__name__
-        raise MapFormatError(f"{yaml_path}: malformed yaml{where}: {problem}") from None
+        doc = load_yaml(text)  # duplicate keys, alias bombs and deep nesting refused
+    except YamlProblem as e:
+        where = f" at line {e.line}, column {e.column}" if e.line is not None else ""
+        raise MapFormatError(f"{yaml_path}: malformed yaml{where}: {e.problem}") from None
     if not isinstance(doc, Mapping):
         raise MapFormatError(
             f"{yaml_path}: map yaml must be a mapping of keys (image, resolution, origin, ...), "
@@ -232,9 +257,11 @@ def _read_yaml(yaml_path: Path) -> _MapYaml:
     ox, oy, oyaw = (
         _number(yaml_path, "origin", v, "a list [x, y, yaw] of 3 numbers") for v in origin
     )
+    if max(abs(ox), abs(oy), abs(oyaw)) > MAX_COORDINATE:
+        raise _fail(yaml_path, "origin", f"within +-{MAX_COORDINATE:g} (metres, radians)", origin)
 
     negate = doc.get("negate", 0)
-    if negate not in (0, 1) or not isinstance(negate, (bool, int)):
+    if not isinstance(negate, (bool, int)) or negate not in (0, 1):
         raise _fail(yaml_path, "negate", "0, 1, true or false", negate)
 
     occ = _number(
@@ -284,6 +311,12 @@ def load_map(yaml_path: str | os.PathLike[str]) -> OccupancyGrid:
         free_thresh=m.free_thresh,
     )
     rows, cols = occ.shape
+    extent = max(rows, cols) * m.resolution
+    if max(abs(m.origin[0]), abs(m.origin[1])) + extent > MAX_COORDINATE:
+        raise MapFormatError(
+            f"{yaml_path}: 'resolution' {m.resolution:g} m x {max(rows, cols)} pixels puts the "
+            f"map beyond +-{MAX_COORDINATE:g} m"
+        )
     info = GridInfo(
         resolution=m.resolution,
         width=cols,

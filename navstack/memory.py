@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from navstack.errors import NavstackError
-from navstack.experience import CollisionExample
+from navstack.experience import CollisionExample, example_from_dict
 from navstack.fileio import atomic_write
+from navstack.limits import MAX_MEMORY_BYTES
 
 FORMAT = "navstack.memory/1"
 _DOC = "memory.json"
@@ -106,7 +107,7 @@ def save_memory(path: str | Path, memory: Memory) -> Path:
     }
     experience = [dataclasses.asdict(e) for e in memory.experience]
     doc = {"format": FORMAT, "layers": layers, "experience": experience}
-    doc = json.dumps(doc, sort_keys=True).encode("utf-8")
+    doc = json.dumps(doc, sort_keys=True, allow_nan=False).encode("utf-8")
     buf = io.BytesIO()
     np.savez(buf, **{_DOC: np.frombuffer(doc, dtype=np.uint8)}, **arrays)
     atomic_write(path, buf.getvalue())
@@ -116,8 +117,21 @@ def save_memory(path: str | Path, memory: Memory) -> Path:
 def load_memory(path: str | Path) -> Memory:
     """The memory saved at ``path``; NavstackError naming the file when it is not one."""
     path = Path(path)
+    if path.is_dir():
+        raise NavstackError(f"{path}: is a folder, not a memory file")
     if path.exists() and not zipfile.is_zipfile(path):
         raise NavstackError(f"{path}: not a navstack memory file (not an .npz archive)")
+    try:
+        with zipfile.ZipFile(path) as z:
+            unpacked = sum(i.file_size for i in z.infolist())
+    except FileNotFoundError:
+        raise NavstackError(f"{path}: no such memory file") from None
+    except (OSError, zipfile.BadZipFile, ValueError) as exc:
+        raise NavstackError(f"{path}: not a navstack memory file ({exc})") from None
+    if unpacked > MAX_MEMORY_BYTES:
+        raise NavstackError(
+            f"{path}: unpacks to {unpacked} bytes, over the limit of {MAX_MEMORY_BYTES}"
+        )
     try:
         with np.load(path, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
@@ -138,26 +152,23 @@ def load_memory(path: str | Path) -> Memory:
                 raise ValueError(f"layer {name!r} needs a 'type' and a 'state' mapping")
             layers[name] = LayerMemory(entry["type"], _decode(entry["state"], arrays, str(path)))
         experience = tuple(_example(e) for e in doc.get("experience", []))
-    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as exc:
-        raise NavstackError(f"{path}: not a navstack memory file ({exc})") from None
+    except (
+        ValueError,
+        KeyError,
+        TypeError,
+        AttributeError,
+        UnicodeDecodeError,
+        RecursionError,
+    ) as exc:
+        raise NavstackError(f"{path}: not a navstack memory file ({str(exc)[:200]})") from None
     return Memory(layers, experience)
 
 
 def _example(d: dict) -> CollisionExample:
-    example = CollisionExample(
-        time=float(d["time"]),
-        pose=tuple(float(v) for v in d["pose"]),
-        point=tuple(float(v) for v in d["point"]),
-        direction=tuple(float(v) for v in d["direction"]),
-        label=int(d["label"]),
-        world=str(d["world"]),
-    )
-    values = (example.time, *example.pose, *example.point, *example.direction)
-    if len(example.pose) != 3 or not all(math.isfinite(v) for v in values):
-        raise ValueError(f"experience example {d!r} is not finite (x, y, theta) data")
-    if example.label not in (0, 1):
-        raise ValueError(f"experience label must be 0 or 1, got {example.label}")
-    return example
+    try:
+        return example_from_dict(d)
+    except ValueError as e:
+        raise ValueError(f"experience example {e}") from None
 
 
 __all__ = ["FORMAT", "LayerMemory", "Memory", "load_memory", "save_memory"]

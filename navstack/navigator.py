@@ -106,8 +106,12 @@ class Navigator:
         return any(layer.consumes_scans for layer in self.costmap.layers)
 
     def set_goal(self, goal_xy: tuple[float, float]) -> None:
-        """Start navigating to ``goal_xy``; counters and the path start afresh."""
-        self.goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+        """Start navigating to ``goal_xy``; counters and the path start afresh. NavstackError
+        for a goal that is not two finite numbers."""
+        goal = np.asarray(goal_xy, dtype=np.float64).reshape(-1)
+        if goal.shape != (2,) or not np.isfinite(goal).all():
+            raise NavstackError(f"goal must be two finite numbers (x, y), got {goal.tolist()}")
+        self.goal = goal
         self.state = NavigationState(status="running")
         self.path = np.zeros((0, 2))
         self._pending.clear()
@@ -120,6 +124,12 @@ class Navigator:
 
     def step(self, obs: Observation) -> Command:
         """One control cycle: layers see the robot, the costmap updates, the tree ticks."""
+        values = (float(obs.time), *(float(v) for v in obs.pose), *map(float, obs.velocity[:2]))
+        if len(obs.pose) != 3 or not all(math.isfinite(v) for v in values):
+            raise NavstackError(
+                f"observation at time {obs.time}: time, pose and velocity must be finite, got "
+                f"pose {tuple(obs.pose)} velocity {tuple(obs.velocity)}"
+            )
         self.now = float(obs.time)
         self.pose = tuple(float(v) for v in obs.pose)
         self.velocity = (float(obs.velocity[0]), float(obs.velocity[1]))
@@ -292,6 +302,11 @@ class Navigator:
         if not result.ok:
             self.path = np.zeros((0, 2))
             self.state.reason = result.reason
+            if result.reason == "out_of_bounds":
+                # no recovery brings a point onto the map (Nav2: START/GOAL_OUTSIDE_MAP)
+                info = self.costmap.master.info
+                start_in = bool(info.in_bounds(info.world_to_cell(np.asarray(self.pose[:2]))))
+                self.give_up("goal_outside_map" if start_in else "start_outside_map")
             return False
         self.path = result.path
         return True

@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 
+from navstack.argtypes import bounded_float, seed_int
 from navstack.learning.dataset import MANIFEST
 from sims.collection import collect
 from sims.driving import CollectionParams
@@ -39,8 +40,13 @@ def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
         default=max(os.cpu_count() or 1, 1),
         help="worker processes (default: all cores); results do not depend on it",
     )
-    parser.add_argument("--seed", type=int, default=0, help="collection seed (default 0)")
-    parser.add_argument("--resolution", type=float, default=0.05, help="map resolution [m/cell]")
+    parser.add_argument("--seed", type=seed_int, default=0, help="collection seed (default 0)")
+    parser.add_argument(
+        "--resolution",
+        type=bounded_float(0.01, 1.0),
+        default=0.05,
+        help="map resolution [m/cell], 0.01 to 1",
+    )
     parser.add_argument(
         "--approach-free",
         type=int,

@@ -11,6 +11,7 @@ is ``sims.worlds``.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -106,11 +107,44 @@ class World:
 
     @classmethod
     def load(cls, path: str | Path) -> World:
+        """A world file; ScenarioError naming it when it is missing, a folder, larger than
+        MAX_WORLD_BYTES, not UTF-8 JSON, holds a number that is not finite, or is no world."""
+        from navstack.schema import read_text_file
+
         path = Path(path)
+        if not path.exists():
+            raise ScenarioError(f"{path}: world file not found")
+        text = read_text_file(path, "world", ScenarioError, MAX_WORLD_BYTES)
         try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ScenarioError(f"{path}: world file not found") from None
+            d = json.loads(text, parse_constant=_not_finite, parse_float=_finite_float)
         except json.JSONDecodeError as e:
             raise ScenarioError(f"{path}: not valid JSON ({e.msg}, line {e.lineno})") from None
-        return cls.from_dict(d, source=str(path))
+        except (ValueError, RecursionError) as e:
+            raise ScenarioError(f"{path}: not a world file ({str(e)[:200]})") from None
+        if not isinstance(d, dict):
+            raise ScenarioError(f"{path}: not a world file (expected a JSON object)")
+        world = cls.from_dict(d, source=str(path))
+        if not all(
+            math.isfinite(v) and 0 < v <= MAX_WORLD_SIZE for v in (world.width, world.height)
+        ):
+            raise ScenarioError(
+                f"{path}: 'width' and 'height' must be in (0, {MAX_WORLD_SIZE:g}] m, got "
+                f"{world.width:g} and {world.height:g}"
+            )
+        return world
+
+
+#: Bytes of a world.json, and metres of its width and height.
+MAX_WORLD_BYTES = 16 << 20
+MAX_WORLD_SIZE = 100.0
+
+
+def _not_finite(name: str) -> float:
+    raise ValueError(f"{name} is not a finite number")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"{text[:40]} is not a finite number")
+    return value

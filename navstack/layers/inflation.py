@@ -19,6 +19,7 @@ from navstack.costmap import (
 )
 from navstack.errors import ConfigError, FieldError
 from navstack.geometry import Pose
+from navstack.limits import check_finite_fields
 
 # Distances within this of the inflation radius count as inside it (0.55 / 0.05 is 11.000...2).
 _RADIUS_EPS = 1e-9
@@ -40,6 +41,7 @@ class InflationParams:
     inflate_around_unknown: bool = False
 
     def __post_init__(self) -> None:
+        check_finite_fields(self)
         if not self.inflation_radius > 0:
             raise FieldError("inflation_radius", f"must be > 0, got {self.inflation_radius}")
         if not self.cost_scaling_factor > 0:

@@ -49,6 +49,7 @@ from navstack.geometry import Pose, disc_cells
 from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import layer_scores
+from navstack.limits import MAX_ONLINE_STEPS, MAX_ORIENTATIONS, check_finite_fields
 
 if TYPE_CHECKING:
     import torch
@@ -98,10 +99,19 @@ class LearnedParams:
     path_fields: ClassVar[tuple[str, ...]] = ("model",)
 
     def __post_init__(self) -> None:
+        check_finite_fields(self)  # NaN passes none of the checks below, infinity some
         if not 0.0 < self.threshold <= 1.0:
             raise FieldError("threshold", f"must be in (0, 1], got {self.threshold}")
-        if self.orientations < 1:
-            raise FieldError("orientations", f"must be >= 1, got {self.orientations}")
+        if not 1 <= self.orientations <= MAX_ORIENTATIONS:
+            raise FieldError(
+                "orientations", f"must be in [1, {MAX_ORIENTATIONS}], got {self.orientations}"
+            )
+        if not self.online_lr > 0:
+            raise FieldError("online_lr", f"must be > 0, got {self.online_lr}")
+        if not 1 <= self.online_steps <= MAX_ONLINE_STEPS:
+            raise FieldError(
+                "online_steps", f"must be in [1, {MAX_ONLINE_STEPS}], got {self.online_steps}"
+            )
         for key in ("graded_min", "speed_limit_score"):
             if not 0.0 <= getattr(self, key) <= 1.0:
                 raise FieldError(key, f"must be in [0, 1], got {getattr(self, key)}")

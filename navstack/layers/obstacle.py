@@ -18,6 +18,7 @@ from navstack.costmap import (
 from navstack.errors import FieldError
 from navstack.geometry import Pose
 from navstack.grid import GridInfo
+from navstack.limits import MAX_RANGE, quote
 from navstack.observations import LaserObservation
 
 
@@ -44,8 +45,9 @@ class ObstacleParams:
             "raytrace_max_range",
             "raytrace_min_range",
         ):
-            if not getattr(self, key) >= 0:
-                raise FieldError(key, f"must be >= 0, got {getattr(self, key)}")
+            v = getattr(self, key)
+            if not 0 <= v <= MAX_RANGE:
+                raise FieldError(key, f"must be in [0, {MAX_RANGE:g}] m, got {quote(v)}")
 
 
 def trace_cells(info: GridInfo, origin: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, ...]:

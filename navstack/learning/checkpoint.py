@@ -20,6 +20,7 @@ import pickle
 import re
 import shutil
 import tempfile
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +31,7 @@ import torch
 import yaml
 
 from navstack.errors import CheckpointError, ConfigError
-from navstack.fileio import atomic_write
+from navstack.fileio import atomic_write, make_dir
 from navstack.learning.calibration import Calibration
 from navstack.learning.models import (
     MODEL_TYPES,
@@ -40,10 +41,14 @@ from navstack.learning.models import (
     check_input_size,
     expected_shapes,
 )
+from navstack.limits import MAX_WEIGHTS_BYTES, MAX_YAML_BYTES, quote
+from navstack.schema import YamlProblem, load_yaml, read_text_file
 
 CONFIG_FILE = "config.yml"
 WEIGHTS_FILE = "model.pkl"
 DEFAULT_RESOLUTION = 0.05
+#: Metres per cell a model may claim: 1 mm to 10 m.
+RESOLUTION_RANGE = (1e-3, 10.0)
 
 _REQUIRED = ("input_size", "model_type")
 _KNOWN = (*_REQUIRED, "resolution", "calibration")
@@ -69,8 +74,11 @@ class ModelConfig:
         object.__setattr__(self, "input_size", check_input_size(self.input_size))
         object.__setattr__(self, "model_type", canonical_model_type(self.model_type))
         r = self.resolution
+        lo, hi = RESOLUTION_RANGE
         if isinstance(r, bool) or not isinstance(r, (int, float)) or not math.isfinite(r) or r <= 0:
-            raise ConfigError(f"resolution must be a positive number of metres, got {r!r}")
+            raise ConfigError(f"resolution must be a positive number of metres, got {quote(r)}")
+        if not lo <= r <= hi:
+            raise ConfigError(f"resolution must be in [{lo:g}, {hi:g}] metres, got {quote(r)}")
         object.__setattr__(self, "resolution", float(r))
         object.__setattr__(self, "extra", dict(self.extra))
 
@@ -119,14 +127,12 @@ def _err(path: Path, what: str) -> CheckpointError:
 
 
 def _read_config(path: Path) -> ModelConfig:
+    text = read_text_file(path, "checkpoint config", CheckpointError, MAX_YAML_BYTES)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise _err(path, f"cannot read ({e.strerror or e})") from None
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise _err(path, f"not valid YAML ({str(e).splitlines()[0]})") from None
+        doc = load_yaml(text)  # duplicate keys, alias bombs and deep nesting refused
+    except YamlProblem as e:
+        where = f" at line {e.line}, column {e.column}" if e.line is not None else ""
+        raise _err(path, f"not valid YAML{where} ({e.problem})") from None
     if not isinstance(doc, Mapping):
         keys = ", ".join(_REQUIRED)
         raise _err(path, f"expected a mapping with {keys}, got {type(doc).__name__}")
@@ -151,7 +157,7 @@ def _read_config(path: Path) -> ModelConfig:
     if doc.get("calibration") is not None:
         try:
             calibration = Calibration.from_dict(doc["calibration"])
-        except ConfigError as e:
+        except (ConfigError, TypeError, ValueError, KeyError, AttributeError, IndexError) as e:
             raise _err(path, f"'calibration': {str(e).removeprefix('calibration: ')}") from None
     try:
         return ModelConfig(doc["input_size"], doc["model_type"], resolution, extra, calibration)
@@ -160,6 +166,20 @@ def _read_config(path: Path) -> ModelConfig:
 
 
 def _load_state(path: Path) -> dict[str, torch.Tensor]:
+    try:
+        size = path.stat().st_size
+    except OSError as e:
+        raise _err(path, f"cannot read ({e.strerror or e})") from None
+    if size > MAX_WEIGHTS_BYTES:
+        raise _err(path, f"{size} bytes, over the limit of {MAX_WEIGHTS_BYTES} for a model")
+    if zipfile.is_zipfile(path):  # torch's format; its entries must not unpack to more
+        try:
+            with zipfile.ZipFile(path) as z:
+                unpacked = sum(i.file_size for i in z.infolist())
+        except (zipfile.BadZipFile, OSError, ValueError) as e:
+            raise _err(path, f"corrupt or not a torch file ({e})") from None
+        if unpacked > MAX_WEIGHTS_BYTES:
+            raise _err(path, f"unpacks to {unpacked} bytes, over the limit of {MAX_WEIGHTS_BYTES}")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
@@ -192,7 +212,7 @@ def _load_state(path: Path) -> dict[str, torch.Tensor]:
     state: dict[str, torch.Tensor] = {}
     for k, v in obj.items():
         if not isinstance(k, str) or not isinstance(v, torch.Tensor):
-            raise _err(path, f"entry {k!r}: expected a tensor, got {type(v).__name__}")
+            raise _err(path, f"entry {quote(k)}: expected a tensor, got {type(v).__name__}")
         state[k.removeprefix("module.")] = v
     return state
 
@@ -304,10 +324,10 @@ def save_checkpoint(
     if root.exists():
         raise CheckpointError(f"{root}: exists and is not a directory")
     root.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{root.name}.", suffix=".tmp", dir=root.parent))
+    tmp = make_dir(Path(tempfile.mkdtemp(prefix=f".{root.name}.", suffix=".tmp", dir=root.parent)))
     try:
-        (tmp / WEIGHTS_FILE).write_bytes(weights)
-        (tmp / CONFIG_FILE).write_bytes(cfg_bytes)
+        atomic_write(tmp / WEIGHTS_FILE, weights)
+        atomic_write(tmp / CONFIG_FILE, cfg_bytes)
         os.rename(tmp, root)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

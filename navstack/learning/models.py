@@ -27,18 +27,23 @@ import torch.nn.functional as F
 from torch import nn
 
 from navstack.errors import ConfigError
+from navstack.limits import quote
 
 #: Canonical model_type names accepted by :func:`build_model`.
 MODEL_TYPES: tuple[str, ...] = ("dilated_fcn_lenet", "lenet", "fcn_lenet")
 
 #: Smallest input size: fc1's kernel k = n / 4 - 3 must be at least 1.
 MIN_INPUT_SIZE = 16
+#: Largest receptive field a checkpoint may claim (the paper's is 60).
+MAX_INPUT_SIZE = 1024
 
 
 def check_input_size(n: object) -> int:
     """The receptive field ``n`` as an int; ConfigError unless n is an int, n % 4 == 0, n >= 16."""
     if isinstance(n, bool) or not isinstance(n, int):
-        raise ConfigError(f"input_size must be an integer divisible by 4, got {n!r}")
+        raise ConfigError(f"input_size must be an integer divisible by 4, got {quote(n)}")
+    if n > MAX_INPUT_SIZE:
+        raise ConfigError(f"input_size must be <= {MAX_INPUT_SIZE}, got {quote(n)}")
     if n % 4 != 0 or n < MIN_INPUT_SIZE:
         raise ConfigError(
             f"input_size must be divisible by 4 and >= {MIN_INPUT_SIZE} "
@@ -213,10 +218,10 @@ def canonical_model_type(name: object) -> str:
             return "fcn_lenet"
         if "lenet" in key or "patch" in key:
             return "lenet"
-    close = difflib.get_close_matches(str(name), MODEL_TYPES, n=1)
+    close = difflib.get_close_matches(quote(name), MODEL_TYPES, n=1)
     hint = f" (did you mean {close[0]}?)" if close else ""
     raise ConfigError(
-        f"model_type: unknown model {name!r}{hint}; expected one of {', '.join(MODEL_TYPES)}"
+        f"model_type: unknown model {quote(name)}{hint}; expected one of {', '.join(MODEL_TYPES)}"
     )
 
 

@@ -8,11 +8,18 @@ with the paper's weighted loss, ``OnlineParams.steps`` SGD steps (150) at a smal
 rate, and hands the new network over when it is ready. In ``background`` mode this runs in a
 thread and the learned layer swaps the network in between two control cycles; ``sync`` mode
 fine-tunes in the caller, so closed-loop runs stay reproducible.
+
+An update that yields a non-finite weight, or non-finite probabilities on its own training
+patches, is discarded: the previous network stays in use, and the event is logged (logger
+``navstack.online``, a warning) and counted in :attr:`OnlineLearner.discarded`. A robot never
+swaps in a network that has no opinion anywhere.
 """
 
 from __future__ import annotations
 
 import copy
+import logging
+import math
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,10 +28,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from navstack.errors import FieldError
 from navstack.experience import CollisionExample
 from navstack.grid import OccupancyGrid
 from navstack.learning.patches import extract_patches
 from navstack.learning.resample import resample_trinary
+from navstack.limits import MAX_ONLINE_STEPS
+
+log = logging.getLogger("navstack.online")
 
 
 @dataclass(frozen=True)
@@ -38,6 +49,20 @@ class OnlineParams:
     seed: int = 0
     #: Metres per cell the network works at (patches are cut at it); None = the map's.
     resolution: float | None = None
+
+    def __post_init__(self) -> None:
+        for key in ("lr", "collision_weight"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise FieldError(key, f"must be a finite number > 0, got {v}")
+        if not 1 <= self.steps <= MAX_ONLINE_STEPS:
+            raise FieldError("steps", f"must be in [1, {MAX_ONLINE_STEPS}], got {self.steps}")
+        if not self.batch_size >= 1:
+            raise FieldError("batch_size", f"must be >= 1, got {self.batch_size}")
+
+
+class DiscardedUpdate(Exception):
+    """A fine-tune whose result is not finite; the message says where."""
 
 
 def experience_patches(
@@ -85,7 +110,20 @@ def fine_tune(
         loss.backward()
         opt.step()
     new.eval()
+    _check_finite(new, xt, len(examples))
     return new
+
+
+def _check_finite(model: torch.nn.Module, x: torch.Tensor, n: int) -> None:
+    """DiscardedUpdate unless every weight of ``model`` and its probabilities on ``x`` (its
+    training patches) are finite."""
+    for name, t in model.state_dict().items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            raise DiscardedUpdate(f"non-finite weight in {name} after fine-tuning on {n} examples")
+    with torch.no_grad():
+        p = torch.softmax(model(x[:256]).reshape(min(len(x), 256), 2).float(), dim=-1)
+    if not bool(torch.isfinite(p).all()):
+        raise DiscardedUpdate(f"non-finite probabilities after fine-tuning on {n} examples")
 
 
 class OnlineLearner:
@@ -101,6 +139,8 @@ class OnlineLearner:
         self._ready: torch.nn.Module | None = None
         self._pending: tuple | None = None
         self.updates = 0
+        #: Fine-tunes thrown away because their result was not finite (see the log).
+        self.discarded = 0
 
     def submit(
         self, model: torch.nn.Module, examples: Sequence[CollisionExample], grid: OccupancyGrid
@@ -108,7 +148,7 @@ class OnlineLearner:
         """Fine-tune ``model`` on ``examples``; a newer submission replaces a queued one."""
         job = (model, list(examples), grid)
         if self.mode == "sync":
-            self._finish(fine_tune(*job, self.params))
+            self._finish(self._tune(job))
             return
         with self._lock:
             if self._thread is not None and self._thread.is_alive():
@@ -120,7 +160,7 @@ class OnlineLearner:
         def work() -> None:
             current = job
             while current is not None:
-                result = fine_tune(*current, self.params)
+                result = self._tune(current)
                 with self._lock:
                     self._finish_locked(result)
                     current, self._pending = self._pending, None
@@ -132,11 +172,23 @@ class OnlineLearner:
         self._thread = threading.Thread(target=work, name="navstack-online-learner", daemon=True)
         self._thread.start()
 
-    def _finish(self, model: torch.nn.Module) -> None:
+    def _tune(self, job: tuple) -> torch.nn.Module | None:
+        """The fine-tuned network, or None (logged) when the update is discarded."""
+        try:
+            return fine_tune(*job, self.params)
+        except DiscardedUpdate as e:
+            with self._lock:
+                self.discarded += 1
+            log.warning("online update discarded, previous network kept: %s", e)
+            return None
+
+    def _finish(self, model: torch.nn.Module | None) -> None:
         with self._lock:
             self._finish_locked(model)
 
-    def _finish_locked(self, model: torch.nn.Module) -> None:
+    def _finish_locked(self, model: torch.nn.Module | None) -> None:
+        if model is None:
+            return
         self._ready = model
         self.updates += 1
 

@@ -12,23 +12,43 @@ import math
 
 import numpy as np
 
+from navstack.errors import MapFormatError
 from navstack.grid import GridInfo
 from navstack.learning.patches import gather_cells_framed, padded_map
+from navstack.limits import MAX_MAP_CELLS
 
 
 def _same_resolution(a: float, b: float) -> bool:
     return abs(a - b) <= 1e-9 * max(a, b)
 
 
-def resampled_info(info: GridInfo, resolution: float) -> GridInfo:
-    """The grid at ``resolution`` with the same origin covering (at least) ``info``'s extent."""
-    if not resolution > 0:
+def resampled_info(info: GridInfo, resolution: float, *, source: str | None = None) -> GridInfo:
+    """The grid at ``resolution`` with the same origin covering (at least) ``info``'s extent.
+
+    MapFormatError naming ``source`` (the map file) when it would have more than
+    MAX_MAP_CELLS cells: checked before anything is allocated."""
+    if not (math.isfinite(resolution) and resolution > 0):
         raise ValueError(f"resolution must be > 0, got {resolution!r}")
     scale = info.resolution / resolution
+    w, h = info.width * scale, info.height * scale
+    if not (math.isfinite(w * h) and w * h <= MAX_MAP_CELLS * (1 + 1e-9)):
+        raise MapFormatError(
+            f"{source or 'map'}: 'resolution' {info.resolution:g} m resampled to the model's "
+            f"{resolution:g} m gives {w:.0f} x {h:.0f} cells, over the limit of "
+            f"{MAX_MAP_CELLS} cells"
+        )
+    width = max(1, math.ceil(w - 1e-9))
+    height = max(1, math.ceil(h - 1e-9))
+    if width * height > MAX_MAP_CELLS:
+        raise MapFormatError(
+            f"{source or 'map'}: 'resolution' {info.resolution:g} m resampled to the model's "
+            f"{resolution:g} m gives {width} x {height} cells, over the limit of "
+            f"{MAX_MAP_CELLS} cells"
+        )
     return GridInfo(
         resolution=float(resolution),
-        width=max(1, math.ceil(info.width * scale - 1e-9)),
-        height=max(1, math.ceil(info.height * scale - 1e-9)),
+        width=width,
+        height=height,
         origin_x=info.origin_x,
         origin_y=info.origin_y,
         origin_yaw=info.origin_yaw,
@@ -36,13 +56,13 @@ def resampled_info(info: GridInfo, resolution: float) -> GridInfo:
 
 
 def resample_trinary(
-    trinary: np.ndarray, info: GridInfo, resolution: float
+    trinary: np.ndarray, info: GridInfo, resolution: float, *, source: str | None = None
 ) -> tuple[np.ndarray, GridInfo]:
     """(float32 map, its grid) of a trinary map resampled to ``resolution`` by nearest
     neighbour: each new cell takes the old cell containing its centre (UNKNOWN past the old
     extent). Exact duplication when the old resolution is an integer multiple of the new
-    one; a copy when they are the same."""
-    new = resampled_info(info, resolution)
+    one; a copy when they are the same. MapFormatError naming ``source`` past MAX_MAP_CELLS."""
+    new = resampled_info(info, resolution, source=source)
     if _same_resolution(info.resolution, resolution):
         return np.asarray(trinary, dtype=np.float32).copy(), new
     ratio = resolution / info.resolution

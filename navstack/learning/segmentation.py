@@ -42,10 +42,12 @@ import numpy as np
 import torch
 
 from navstack.costmap import CellWindow
+from navstack.errors import ConfigError
 from navstack.grid import UNKNOWN, GridInfo, OccupancyGrid
 from navstack.learning.models import CollisionNet
 from navstack.learning.patches import gather_cells_framed, padded_map, snap_trig
 from navstack.learning.resample import resample_back, resample_trinary
+from navstack.limits import MAX_ORIENTATIONS
 
 #: Output cells per tile side when a canvas is cut into tiles (a multiple of 4).
 DEFAULT_TILE = 256
@@ -81,6 +83,8 @@ def _orientation_count(orientations: object) -> int:
         raise ValueError(f"orientations must be a positive int, got {orientations!r}")
     if orientations < 1:
         raise ValueError(f"orientations must be >= 1, got {orientations}")
+    if orientations > MAX_ORIENTATIONS:
+        raise ConfigError(f"orientations must be <= {MAX_ORIENTATIONS}, got {orientations}")
     return int(orientations)
 
 
@@ -380,8 +384,11 @@ def segment_map(
     over the model cells inside each map cell); cells unknown in the map are NaN. ``meta``
     records the model and the settings.
     """
+    _orientation_count(orientations)  # before anything is allocated
     trinary = grid.trinary()
-    work, work_info = resample_trinary(trinary, grid.info, model_resolution)
+    work, work_info = resample_trinary(
+        trinary, grid.info, model_resolution, source=grid.meta.get("yaml")
+    )
     raw = segment_orientations(
         model, work, orientations=orientations, device=device, dtype=dtype, tile=tile
     ).max(axis=0)

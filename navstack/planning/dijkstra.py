@@ -39,6 +39,7 @@ from navstack.costmap import (
 )
 from navstack.errors import FieldError
 from navstack.geometry import disc_cells
+from navstack.limits import check_finite_fields
 from navstack.planning.paths import smooth_path
 
 _OFFSETS = np.array(
@@ -78,6 +79,7 @@ class PlannerParams:
     replan_rate_hz: float = 1.0
 
     def __post_init__(self) -> None:
+        check_finite_fields(self)
         checks = [
             ("tolerance", self.tolerance >= 0, ">= 0"),
             ("cost_travel_multiplier", self.cost_travel_multiplier >= 0, ">= 0"),
@@ -90,7 +92,11 @@ class PlannerParams:
             ),
             ("smooth_w_data", 0 <= self.smooth_w_data <= 1, "in [0, 1]"),
             ("smooth_w_smooth", 0 <= self.smooth_w_smooth <= 0.5, "in [0, 0.5]"),
-            ("smooth_max_iterations", self.smooth_max_iterations >= 0, ">= 0"),
+            (
+                "smooth_max_iterations",
+                0 <= self.smooth_max_iterations <= 100_000,
+                "in [0, 100000]",
+            ),
             ("smooth_tolerance", self.smooth_tolerance > 0, "> 0"),
             ("replan_rate_hz", self.replan_rate_hz > 0, "> 0"),
         ]

@@ -52,6 +52,7 @@ from navstack.costmap import (
 from navstack.errors import ConfigError, FieldError
 from navstack.geometry import Pose, wrap_angle
 from navstack.grid import sample_grid
+from navstack.limits import MAX_ROLLOUT_POINTS, MAX_ROLLOUT_STEPS, check_finite_fields
 from navstack.planning.paths import densify
 
 
@@ -100,6 +101,7 @@ class DwaParams:
     allow_unknown: bool = True
 
     def __post_init__(self) -> None:
+        check_finite_fields(self)
         positive = [
             "controller_frequency",
             "sim_time",
@@ -142,6 +144,19 @@ class DwaParams:
             raise FieldError("max_vel_x", f"must be > 0, got {self.max_vel_x!r}")
         if self.sim_dt > self.sim_time:
             raise FieldError("sim_dt", f"must be <= sim_time ({self.sim_time}), got {self.sim_dt}")
+        steps = math.ceil(self.sim_time / self.sim_dt - 1e-9)
+        if steps > MAX_ROLLOUT_STEPS:
+            raise FieldError(
+                "sim_dt",
+                f"gives {steps} rollout steps (sim_time / sim_dt); the limit is "
+                f"{MAX_ROLLOUT_STEPS}, got sim_dt {self.sim_dt}",
+            )
+        points = steps * self.vx_samples * self.vth_samples
+        if points > MAX_ROLLOUT_POINTS:
+            raise FieldError(
+                "vx_samples",
+                f"x vth_samples x rollout steps is {points}; the limit is {MAX_ROLLOUT_POINTS}",
+            )
         if self.yaw_goal_tolerance is not None and not self.yaw_goal_tolerance > 0:
             raise FieldError(
                 "yaw_goal_tolerance", f"must be > 0 or null, got {self.yaw_goal_tolerance!r}"

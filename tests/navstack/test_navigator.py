@@ -12,7 +12,6 @@ import pytest
 
 from navstack.config import StackConfig, config_from_dict, load_config
 from navstack.costmap import LETHAL_OBSTACLE, Layer
-from navstack.errors import NavstackError
 from navstack.experience import CollisionExample, ExperienceStore, read_examples
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.layers.bumper import BumperLayer
@@ -310,12 +309,12 @@ def test_reopening_after_a_torn_write_keeps_every_later_example(tmp_path):
     assert read_examples(path) == [_example(0), _example(2), _example(3)]
 
 
-def test_a_corrupt_middle_line_raises_navstack_error_naming_the_file(tmp_path):
+def test_a_corrupt_middle_line_loses_that_line_only_with_a_warning_naming_it(tmp_path):
     path = tmp_path / "exp.jsonl"
     store = ExperienceStore(path)
     store.add(_example(0))
     with open(path, "a", encoding="utf-8") as f:
         f.write("{not json\n")
     store.add(_example(1))
-    with pytest.raises(NavstackError, match=r"exp\.jsonl: line 2"):
-        read_examples(path)
+    with pytest.warns(UserWarning, match=r"exp\.jsonl: line 2 skipped"):
+        assert read_examples(path) == [_example(0), _example(1)]
