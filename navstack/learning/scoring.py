@@ -6,8 +6,11 @@ One function for every consumer (the learned costmap layer, ``navstack segment``
 1. the network's collision probability (segmentation at K orientations, per-cell max);
 2. calibrated by the checkpoint's :class:`~navstack.learning.calibration.Calibration`, when it
    has one, so that the score is the collision rate of such cells on held-out maps;
-3. fused with the laser map: a cell the map shows occupied scores 1 and so outranks every
-   prediction (the laser saw something there); a cell unknown in the map stays NaN.
+3. fused with the laser map: a cell the map shows occupied scores at least
+   :data:`OCCUPIED_FLOOR` and so outranks every prediction (the laser saw something there;
+   predictions are capped below it); among themselves occupied cells are ordered by the
+   network's own output, which knows a wall from a cell of laser noise in front of it. A cell
+   unknown in the map stays NaN.
 """
 
 from __future__ import annotations
@@ -17,13 +20,24 @@ import numpy as np
 from navstack.grid import OCCUPIED, OccupancyGrid
 from navstack.learning.calibration import Calibration
 
+#: The lowest score of a cell the map shows occupied; every prediction scores below it.
+OCCUPIED_FLOOR = 0.99
 
-def fuse(probabilities: np.ndarray, trinary: np.ndarray) -> np.ndarray:
-    """(rows, cols) float32 scores: ``probabilities`` where the map is free, 1 where it is
-    occupied, NaN where ``probabilities`` is NaN (unknown) and the map is not occupied."""
-    out = np.asarray(probabilities, dtype=np.float32).copy()
-    out[np.asarray(trinary) == OCCUPIED] = 1.0
-    return out
+
+def fuse(
+    probabilities: np.ndarray, trinary: np.ndarray, network: np.ndarray | None = None
+) -> np.ndarray:
+    """(rows, cols) float32 scores: ``probabilities`` (capped below :data:`OCCUPIED_FLOOR`)
+    where the map is not occupied, NaN where they are NaN (unknown); where the map is
+    occupied, ``OCCUPIED_FLOOR`` plus the rest of the way to 1 in proportion to ``network``
+    (the network's own output; ``probabilities`` when None)."""
+    p = np.asarray(probabilities, dtype=np.float32)
+    out = np.minimum(p, np.float32(OCCUPIED_FLOOR - 1e-6))
+    occ = np.asarray(trinary) == OCCUPIED
+    net = p if network is None else np.asarray(network, dtype=np.float32)
+    order = np.clip(np.nan_to_num(net[occ], nan=1.0), 0.0, 1.0)
+    out[occ] = OCCUPIED_FLOOR + (1.0 - OCCUPIED_FLOOR) * order
+    return out.astype(np.float32)
 
 
 def layer_scores(
@@ -33,7 +47,7 @@ def layer_scores(
 ) -> np.ndarray:
     """Steps 2 and 3 on raw per-cell network probabilities (NaN = unknown)."""
     p = probabilities if calibration is None else calibration.apply(probabilities)
-    return fuse(p, trinary)
+    return fuse(p, trinary, network=probabilities)
 
 
 def score_map(

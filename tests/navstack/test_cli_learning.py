@@ -94,8 +94,9 @@ def test_segment_writes_map_image_probabilities_and_heatmap(pipeline, capsys):
     assert np.array_equal(np.isnan(back.data), unknown)
     np.testing.assert_allclose(back.data[~unknown], probs[~unknown], atol=0.5 / 255 + 1e-6)
     assert "known cells scored above 0.5" in capsys.readouterr().out
-    # the learned layer's score: the map's occupied cells at 1, the network's output elsewhere
-    assert (probs[grid.occupied] == 1.0).all()
+    # the learned layer's score: the map's occupied cells above every prediction, ordered by
+    # the network's output among themselves; the network's output elsewhere
+    assert probs[grid.occupied].min() >= 0.99 > probs[grid.free].max()
     raw_out = out.with_name("bathroom_raw.yaml")
     assert (
         cli("segment", _map_yaml(pipeline), "--model", pipeline["model"], "--out", raw_out, "--raw")

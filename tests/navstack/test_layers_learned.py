@@ -29,6 +29,7 @@ from navstack.layers.learned import LearnedLayer, LearnedParams, scores_to_costs
 from navstack.layers.static import StaticLayer, StaticParams
 from navstack.learning.checkpoint import ModelConfig, save_checkpoint
 from navstack.learning.models import CollisionNet, build_model
+from navstack.learning.scoring import OCCUPIED_FLOOR
 from navstack.learning.segmentation import influence_radius, segment_map
 from navstack.schema import parse_yaml
 
@@ -333,7 +334,7 @@ def test_cells_the_body_has_swept_are_free_from_then_on():
     disc = {tuple(rc) for rc in disc_cells(room().info, xy, 0.24) if free[tuple(rc)]}
     assert swept == disc and len(disc) > 20  # every free cell under the body, nothing else
     # occupied map cells are never cleared: the laser saw something there
-    assert (layer.scores[room().trinary() == 1.0] == 1.0).all()
+    assert (layer.scores[room().trinary() == 1.0] >= OCCUPIED_FLOOR).all()
 
 
 def test_swept_cells_are_remembered_and_restored():

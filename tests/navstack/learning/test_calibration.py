@@ -19,7 +19,13 @@ from navstack.learning.calibration import (
 )
 from navstack.learning.checkpoint import ModelConfig, load_checkpoint, save_checkpoint
 from navstack.learning.metrics import average_precision
-from navstack.learning.scoring import fit_calibration, fuse, layer_scores, score_map
+from navstack.learning.scoring import (
+    OCCUPIED_FLOOR,
+    fit_calibration,
+    fuse,
+    layer_scores,
+    score_map,
+)
 
 
 def _overconfident(n: int = 20000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -107,16 +113,18 @@ def test_a_broken_calibration_in_config_yml_names_the_file(tmp_path):
         load_checkpoint(tmp_path / "m")
 
 
-def test_the_layer_score_puts_occupied_cells_at_one_and_keeps_unknown_unknown():
-    probs = np.array([[0.2, 0.9], [np.nan, 0.1]], dtype=np.float32)
-    trinary = np.array([[1.0, 0.0], [0.5, 0.0]], dtype=np.float32)
+def test_occupied_cells_outrank_every_prediction_in_the_network_s_order():
+    probs = np.array([[0.2, 0.999], [np.nan, 0.1], [0.7, 0.0]], dtype=np.float32)
+    trinary = np.array([[1.0, 0.0], [0.5, 0.0], [1.0, 0.0]], dtype=np.float32)
     out = fuse(probs, trinary)
-    assert out[0, 0] == 1.0 and out[0, 1] == pytest.approx(0.9) and np.isnan(out[1, 0])
+    assert out[0, 1] < OCCUPIED_FLOOR <= out[0, 0] < out[2, 0] <= 1.0  # ordered by the network
+    assert out[1, 1] == pytest.approx(0.1) and np.isnan(out[1, 0])  # unknown stays unknown
     cal = Calibration("isotonic", (0.0, 1.0), (0.0, 0.5))
     lay = layer_scores(probs, trinary, cal)
-    assert (
-        lay[0, 0] == 1.0 and lay[0, 1] == pytest.approx(0.45) and lay[1, 1] == pytest.approx(0.05)
-    )
+    assert lay[0, 1] == pytest.approx(0.4995) and lay[1, 1] == pytest.approx(0.05)
+    # occupied cells keep the network's own order, not the calibrated one
+    want = OCCUPIED_FLOOR + (1 - OCCUPIED_FLOOR) * probs[[0, 2], 0]
+    np.testing.assert_allclose(lay[[0, 2], 0], want, rtol=1e-6)
 
 
 def test_score_map_is_the_fused_segmentation_and_raw_is_the_network_alone():
