@@ -1,8 +1,10 @@
 # navstack stack config with the learned-collision layer (the paper's method as a plugin).
 #
-# The learned layer segments the static map with the collision network at 8 orientations and
-# marks every cell whose collision probability exceeds `threshold` as LETHAL: table tops,
-# chair seats, overhangs and glass the laser never saw. The bumper layer still records every
+# The learned layer segments the static map with the collision network at 8 orientations:
+# table tops, chair seats, overhangs and glass the laser never saw. A prediction is not a wall:
+# only cells above `threshold` are LETHAL; below it, a graded cost steers the planner around
+# likely collisions, and what the robot finds on its way proves cells free (swept) or confirms
+# a prediction (a bump). The bumper layer still records every
 # bump, and inflation (always last) spreads cost around both. Bumper marks and a fine-tuned
 # network are the robot's memory: a scenario carries them from run to run unless its
 # `memory: {across_runs: false}` (or `layers: [...]`) says otherwise.
@@ -18,9 +20,18 @@ costmap:
     - name: learned_layer
       type: learned
       model: null                # null = the bundled model (navstack/data/models/)
-      threshold: 0.5
       orientations: 8
-      graded: false
+      # The score is a calibrated collision probability (navstack evaluate: ECE ~1%);
+      # cells the map shows occupied score above every prediction.
+      threshold: 0.9             # LETHAL only at high confidence: a prediction is not a wall
+      graded: true               # below it, a cost in the robot's C-space the planner avoids
+      graded_min: 0.3            #   when it can and crosses when it must
+      graded_cost: 150
+      clear_swept: true          # cells the body swept without a bump are free from then on
+      confirm_radius: 3.0        # a bump confirms the prediction it met (glass, a table top)
+      confirm_min: 0.2
+      confirm_lethal: true
+      # speed_limit: 0.3         # optional: slow down near unproven predictions (m/s)
     - name: bumper_layer
       type: bumper
       radius: 0.05

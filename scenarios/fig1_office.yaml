@@ -4,8 +4,8 @@
 name: fig1_office
 world: {name: fig1_office}
 map: {source: exploration, seed: 0}
-start: [1.5, 4.5, 0.0]
-goal: [7.5, 4.5]
+start: [1.5, 3.5, 0.0]
+goal: [7.5, 3.5]
 config: ../configs/baseline.yaml
 runs: 1
 seed: 0

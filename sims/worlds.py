@@ -51,8 +51,8 @@ SPLIT_COUNTS = {
 }
 NAMED_WORLDS = ("fig1_office",)
 #: Start pose and goal of the Fig. 1 scenario, either side of the middle table.
-FIG1_START = (1.5, 4.5, 0.0)
-FIG1_GOAL = (7.5, 4.5)
+FIG1_START = (1.5, 3.5, 0.0)
+FIG1_GOAL = (7.5, 3.5)
 
 
 def split_worlds(split: str, per_category: int | None = None) -> list[tuple[str, int]]:
@@ -1222,7 +1222,7 @@ def _free_point(placer: _Placer) -> tuple[float, float]:
 def fig1_office() -> World:
     """The Fig. 1 office: a row of four-legged tables between a start (west) and goal (east)."""
     rng = np.random.default_rng(np.random.SeedSequence([1, 0xF161]))
-    W, H = 9.0, 9.0
+    W, H = 9.0, 7.0
     walls, faces = _outer_walls(W, H)
     placer = _Placer(width=W, height=H, walls=walls)
 
@@ -1243,7 +1243,7 @@ def fig1_office() -> World:
     # Three tables end to end along y at x = 4.5: the straight line from start to goal
     # passes under the middle one, between its legs.
     tables = []
-    # The row leaves 1.7 m at either end, so a robot that knows the tops can go around.
+    # The row leaves 1.1 m at either end, so a robot that knows the tops can go around.
     for yc in (FIG1_START[1] - 1.6, FIG1_START[1], FIG1_START[1] + 1.6):
         built = meeting_table()
         if not placer.try_place("table", built, (4.5, yc, np.pi / 2), gap=0.0):

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
+from scipy.ndimage import label as ndi_label
 from scipy.ndimage import maximum_filter
 
 from navstack.costmap import (
@@ -48,7 +49,7 @@ from navstack.experience import CollisionExample
 from navstack.geometry import Pose, disc_cells
 from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
 from navstack.learning.calibration import Calibration
-from navstack.learning.scoring import layer_scores
+from navstack.learning.scoring import OCCUPIED_FLOOR, layer_scores
 from navstack.limits import MAX_ONLINE_STEPS, MAX_ORIENTATIONS, check_finite_fields
 
 if TYPE_CHECKING:
@@ -69,11 +70,13 @@ class LearnedParams:
     orientations: int = 8
     #: Below the threshold, a prediction is not a wall: the cells where the robot's centre
     #: would bring its body onto a cell scoring at least ``graded_min`` cost
-    #: ``graded_cost * score / threshold`` (the highest such score within the robot's radius),
-    #: so the planner goes around when it can and crosses when it must. Else FREE there.
+    #: ``graded_cost * min(1, score / graded_full)`` (the highest such score within the robot's
+    #: radius; ``graded_full`` None = the threshold), so the planner goes around when it can
+    #: and crosses when it must. Else FREE there.
     graded: bool = False
     graded_min: float = 0.1
     graded_cost: int = 200
+    graded_full: float | None = None
     #: Cells the robot's body has swept without a bump are proven free from then on: cells
     #: whose centre came within ``swept_radius`` metres of the robot's centre (keep it below
     #: the robot radius minus half a cell diagonal). They are part of the layer's memory.
@@ -85,6 +88,16 @@ class LearnedParams:
     speed_limit: float | None = None
     speed_limit_score: float = 0.2
     speed_limit_distance: float = 0.3
+    #: A bump confirms the prediction it met: the predicted cells (scoring at least
+    #: ``confirm_min``) connected to the impact point, up to ``confirm_radius`` metres from it,
+    #: become LETHAL from then on (a glass wall or a table top found by one bump is known
+    #: whole). 0 = off. Confirmed cells are part of the layer's memory.
+    confirm_radius: float = 0.0
+    confirm_min: float = 0.2
+    #: Confirmed cells are LETHAL; else (with ``graded``) they cost the most a cell can short
+    #: of an obstacle, so a passage a bump confirmed is still crossed when nothing else leads
+    #: to the goal.
+    confirm_lethal: bool = False
     #: Learn while operating: fine-tune on the robot's bumps and free driving, swap the
     #: network in between control cycles and re-segment.
     online: bool = False
@@ -112,12 +125,14 @@ class LearnedParams:
             raise FieldError(
                 "online_steps", f"must be in [1, {MAX_ONLINE_STEPS}], got {self.online_steps}"
             )
-        for key in ("graded_min", "speed_limit_score"):
+        if self.graded_full is not None and not 0.0 < self.graded_full <= 1.0:
+            raise FieldError("graded_full", f"must be in (0, 1] or null, got {self.graded_full}")
+        for key in ("graded_min", "speed_limit_score", "confirm_min"):
             if not 0.0 <= getattr(self, key) <= 1.0:
                 raise FieldError(key, f"must be in [0, 1], got {getattr(self, key)}")
         if not 0 <= self.graded_cost <= INSCRIBED_INFLATED_OBSTACLE - 1:
             raise FieldError("graded_cost", f"must be in [0, 252], got {self.graded_cost}")
-        for key in ("swept_radius", "speed_limit_distance"):
+        for key in ("swept_radius", "speed_limit_distance", "confirm_radius"):
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
                 raise FieldError(key, f"must be a finite number >= 0, got {v}")
@@ -134,27 +149,39 @@ def scores_to_costs(
     graded: bool = False,
     graded_min: float = 0.1,
     graded_cost: int = 200,
+    graded_full: float | None = None,
     radius_cells: float = 0.0,
+    hard: np.ndarray | None = None,
 ) -> np.ndarray:
     """(rows, cols) uint8 costs from layer scores; NaN -> NO_INFORMATION.
 
     Above ``threshold`` LETHAL; with ``graded``, a known cell within ``radius_cells`` of a
     cell scoring in [graded_min, threshold] costs ``graded_cost * s / threshold`` for the
-    highest such score s (the robot's centre there would put its body on that cell).
+    highest such score s (``min(1, s / graded_full)`` when given), since the robot's centre
+    there would put its body on that cell; and
+    one within ``radius_cells`` of a ``hard`` cell the highest cost short of an obstacle.
     """
     costs = np.full(scores.shape, NO_INFORMATION, dtype=np.uint8)
     known = ~np.isnan(scores)
     s = np.where(known, scores, 0.0)
     costs[known] = FREE_SPACE
     if graded:
+        r = math.floor(radius_cells)
+        dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+        disc = dr**2 + dc**2 <= radius_cells**2 + 1e-9
+
+        def spread(a: np.ndarray) -> np.ndarray:  # the highest value within the robot's radius
+            return maximum_filter(a, footprint=disc, mode="constant") if r > 0 else a
+
         g = np.where((s >= graded_min) & (s <= threshold), s, 0.0)
-        if radius_cells > 0 and g.any():
-            r = math.floor(radius_cells)
-            dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-            g = maximum_filter(
-                g, footprint=dr**2 + dc**2 <= radius_cells**2 + 1e-9, mode="constant"
-            )
-        cost = np.minimum(np.rint(graded_cost * g / threshold), INSCRIBED_INFLATED_OBSTACLE - 1)
+        if g.any():
+            g = spread(g)
+        full = threshold if graded_full is None else graded_full
+        cost = np.minimum(
+            np.rint(graded_cost * np.minimum(g / full, 1.0)), INSCRIBED_INFLATED_OBSTACLE - 1
+        )
+        if hard is not None and hard.any():
+            cost[spread(hard)] = INSCRIBED_INFLATED_OBSTACLE - 1
         costs[known] = cost[known].astype(np.uint8)
     costs[known & (s > threshold)] = LETHAL_OBSTACLE
     return costs
@@ -210,6 +237,7 @@ class LearnedLayer(CostLayer):
         self._grid: OccupancyGrid | None = None
         self._trinary: np.ndarray | None = None
         self._proven: np.ndarray | None = None
+        self._confirmed: np.ndarray | None = None
         #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
         #: (rows, cols) float32 scores the costs come from: calibrated, fused with the map.
@@ -233,6 +261,38 @@ class LearnedLayer(CostLayer):
     @property
     def consumes_experience(self) -> bool:
         return self._learner is not None
+
+    @property
+    def consumes_bumps(self) -> bool:
+        return self.params.confirm_radius > 0
+
+    def on_bump(self, bump, pose: Pose) -> None:
+        """With ``confirm_radius``, the bump confirms the prediction connected to it."""
+        p = self.params
+        if p.confirm_radius <= 0 or self.info is None or self.scores is None:
+            return
+        with self._lock:
+            info = self.info
+            near = disc_cells(info, bump.point, p.confirm_radius)
+            win = CellWindow(
+                int(near[:, 0].min()), int(near[:, 0].max()) + 1,
+                int(near[:, 1].min()), int(near[:, 1].max()) + 1,
+            )  # fmt: skip
+            local = np.zeros(win.shape, dtype=bool)
+            rel = near - (win.row0, win.col0)
+            local[rel[:, 0], rel[:, 1]] = True
+            sl = win.slices
+            s = np.nan_to_num(self.scores[sl], nan=0.0)
+            predicted = local & (s >= p.confirm_min) & ~self._proven[sl]
+            seed = disc_cells(info, bump.point, info.resolution * 1.5) - (win.row0, win.col0)
+            seed = seed[(seed >= 0).all(axis=1) & (seed < win.shape).all(axis=1)]
+            labels, _ = ndi_label(predicted, structure=np.ones((3, 3), dtype=bool))
+            ids = np.unique(labels[seed[:, 0], seed[:, 1]])
+            hit = np.isin(labels, ids[ids > 0])
+            if not hit.any():
+                return
+            self._confirmed[sl] |= hit
+            self._refresh(win)
 
     def on_pose(self, pose: Pose, velocity: tuple[float, float], time: float) -> None:
         """Swap in a fine-tuned network if one is ready (between two control cycles), and
@@ -300,6 +360,8 @@ class LearnedLayer(CostLayer):
         out: dict[str, Any] = {}
         if self._proven is not None and self._proven.any():
             out["proven_free"] = self._proven.copy()
+        if self._confirmed is not None and self._confirmed.any():
+            out["confirmed"] = self._confirmed.copy()
         if self._adapted:
             from navstack.learning.checkpoint import model_state
 
@@ -307,17 +369,23 @@ class LearnedLayer(CostLayer):
         return out or None
 
     def restore(self, state: dict[str, Any]) -> None:
-        """Take back the network and the proven-free cells of :meth:`state`."""
-        proven = state.get("proven_free")
-        if proven is not None:
-            proven = np.asarray(proven)
-            if self._proven is None or proven.shape != self._proven.shape or proven.dtype != bool:
+        """Take back the network, the proven-free and the confirmed cells of :meth:`state`."""
+        masks = {}
+        for key in ("proven_free", "confirmed"):
+            mask = state.get(key)
+            if mask is None:
+                continue
+            mask = np.asarray(mask)
+            if self._proven is None or mask.shape != self._proven.shape or mask.dtype != bool:
                 raise ValueError(
-                    f"learned memory: proven_free must be a bool grid of shape "
+                    f"learned memory: {key} must be a bool grid of shape "
                     f"{None if self._proven is None else self._proven.shape}"
                 )
+            masks[key] = mask.copy()
+        if masks:
             with self._lock:
-                self._proven = proven.copy()
+                self._proven = masks.get("proven_free", self._proven)
+                self._confirmed = masks.get("confirmed", self._confirmed)
                 if self.scores is not None:
                     self._refresh(None)
         if "weights" in state:
@@ -363,6 +431,7 @@ class LearnedLayer(CostLayer):
         super().match_size(info)
         self._trinary = None  # a new grid: the next map is segmented whole
         self._proven = np.zeros(info.shape, dtype=bool)
+        self._confirmed = np.zeros(info.shape, dtype=bool)
 
     def on_map(self, grid: OccupancyGrid) -> None:
         if self._proven is None or self._proven.shape != grid.info.shape:
@@ -458,6 +527,13 @@ class LearnedLayer(CostLayer):
         sl = ctx.slices
         scores = layer_scores(self.probabilities[sl], self._trinary[sl], self._calibration)
         scores[self._proven[sl] & (self._trinary[sl] != OCCUPIED)] = 0.0
+        confirmed = self._confirmed[sl] & (self._trinary[sl] != OCCUPIED)
+        if p.confirm_lethal or not p.graded:
+            scores[confirmed] = OCCUPIED_FLOOR - 1e-6  # found by a bump: lethal
+            hard = None
+        else:
+            scores[confirmed] = np.maximum(scores[confirmed], p.threshold)
+            hard = confirmed
         if self.scores is None or self.scores.shape != info.shape:
             self.scores = np.full(info.shape, np.nan, dtype=np.float32)
         self.scores[sl] = scores
@@ -467,7 +543,9 @@ class LearnedLayer(CostLayer):
             graded=p.graded,
             graded_min=p.graded_min,
             graded_cost=p.graded_cost,
+            graded_full=p.graded_full,
             radius_cells=radius,
+            hard=hard,
         )
         self._costs[outer.slices] = costs[outer.relative_to(ctx)]
         self.touch(window_to_bounds(info, outer))

@@ -13,6 +13,7 @@ import navstack.learning.segmentation as segmentation
 from navstack.config import build_costmap, config_from_dict
 from navstack.costmap import (
     FREE_SPACE,
+    INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,
     Bounds,
@@ -282,7 +283,8 @@ def test_the_learned_config_builds_the_costmap_with_the_layer_in_order(tmp_path)
     ]
     learned = costmap.layer("learned_layer")
     assert isinstance(learned, LearnedLayer)
-    assert (learned.params.threshold, learned.params.orientations) == (0.5, 8)
+    assert (learned.params.threshold, learned.params.orientations) == (0.9, 8)
+    assert learned.params.graded and learned.params.clear_swept and learned.params.confirm_radius > 0
     assert learned.probabilities.shape == grid.info.shape and learned.segmentations == 1
     costmap.update()
     assert (costmap.costs[learned.costs == LETHAL_OBSTACLE] >= LETHAL_OBSTACLE).all()
@@ -394,3 +396,50 @@ def test_the_same_map_and_network_are_segmented_once_per_process(monkeypatch):
     other = random_model(4)  # other weights: segmented anew
     _layer(other, orientations=4).on_map(grid)
     assert len(calls) == 2
+
+
+def test_a_bump_confirms_the_prediction_it_met_as_far_as_the_confirm_radius():
+    from navstack.observations import Bump
+
+    grid = room()
+    lc, layer = _in_costmap(
+        centre_model(0.3, 0.9), confirm_radius=0.3, graded=True, confirm_lethal=True
+    )
+    free = grid.trinary() == 0.0
+    r, c = 20, 17  # a free cell in the open
+    assert free[r, c] and layer.costs[r, c] != LETHAL_OBSTACLE
+    point = grid.info.cell_to_world(np.array([r, c]))
+    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    lc.update()
+    lethal = np.argwhere((layer.costs == LETHAL_OBSTACLE) & free)
+    d = np.hypot(*(grid.info.cell_to_world(lethal) - point).T)
+    assert len(lethal) > 0 and d.max() <= 0.3 + 1e-9
+    assert layer.state()["confirmed"].sum() == len(lethal)
+    _, fresh = _in_costmap(
+        centre_model(0.3, 0.9), confirm_radius=0.3, graded=True, confirm_lethal=True
+    )
+    fresh.restore(layer.state())
+    np.testing.assert_array_equal(fresh.costs, layer.costs)
+
+
+def test_a_confirmed_prediction_that_is_not_lethal_costs_the_most_short_of_an_obstacle():
+    from navstack.observations import Bump
+
+    grid = room()
+    _, layer = _in_costmap(centre_model(0.3, 0.9), confirm_radius=0.3, graded=True)
+    point = grid.info.cell_to_world(np.array([20, 17]))
+    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    free = grid.trinary() == 0.0
+    assert layer.costs[20, 17] == INSCRIBED_INFLATED_OBSTACLE - 1  # still crossable
+    assert not ((layer.costs == LETHAL_OBSTACLE) & free).any()
+
+
+def test_a_bump_where_nothing_was_predicted_confirms_nothing():
+    from navstack.observations import Bump
+
+    _, layer = _in_costmap(centre_model(0.05, 0.9), confirm_radius=0.5, graded=True)
+    before = layer.costs.copy()
+    point = room().info.cell_to_world(np.array([20, 17]))
+    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(layer.costs, before)
+    assert layer.consumes_bumps and not _layer(random_model(0)).consumes_bumps

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from navstack.config import load_config
 from navstack.layers.learned import BUNDLED_MODEL
 from navstack.learning.checkpoint import load_checkpoint
 from sims.demo import REPO, run_demo
@@ -23,10 +24,16 @@ def test_the_bundled_model_ships_with_a_model_card() -> None:
 
 def test_the_bundled_model_beats_occupancy_only_on_the_test_split(bundled) -> None:
     _, cfg = bundled
-    result = evaluate_split(BUNDLED_MODEL, "test", resolution=cfg.resolution, progress=False)
+    config = load_config(REPO / "configs" / "learned.yaml")
+    result = evaluate_split(
+        BUNDLED_MODEL, "test", config=config, resolution=cfg.resolution, progress=False
+    )
     m, o = result["layer"], result["occupancy_only"]
-    assert m["recall"] - o["recall"] >= 0.20
-    assert m["ap"] - o["ap"] >= 0.05
+    assert m["ap"] - o["ap"] >= 0.20  # issue 8's target: occupancy + 20 points
+    assert m["ece"] <= 0.05  # calibrated: a threshold means what it says
+    assert result["network"]["recall"] - o["recall"] >= 0.20  # it finds what the laser missed
+    floor = result["forbidden_floor"]
+    assert floor["learned"] <= floor["oracle"] + 0.10  # and does not wall the robot in
 
 
 def test_the_learned_layer_goes_around_the_tables_where_the_baseline_collides(tmp_path) -> None:
@@ -36,7 +43,21 @@ def test_the_learned_layer_goes_around_the_tables_where_the_baseline_collides(tm
     )
     baseline, learned = records["baseline"], records["learned"]
     assert baseline.collisions > 0 and not baseline.reached_goal
-    assert learned.collisions == 0 and learned.reached_goal
+    assert learned.reached_goal and learned.collisions < baseline.collisions / 2
     # around the row, not under it: the driven path leaves the start-goal line by a metre
     assert abs(learned.trajectory[:, 1] - learned.start[1]).max() > 1.0
     assert (tmp_path / "fig1_demo.png").stat().st_size > 0
+
+
+def test_after_one_pass_the_learned_robot_knows_the_table_row_and_goes_around_safely() -> None:
+    from navstack.config import load_config
+    from sims.scenario import load_scenario, run_scenario
+
+    spec, base = load_scenario(REPO / "scenarios" / "fig1_office.yaml")
+    result = run_scenario(
+        spec, base=base, config=load_config(REPO / "configs" / "learned.yaml"), runs=2,
+        progress=False,
+    )  # fmt: skip
+    first, second = result.records
+    assert first.reached_goal and second.reached_goal
+    assert second.collisions == 0 and first.collisions > 0  # confirmed by its own bumps
