@@ -21,15 +21,16 @@ costmap:
       type: learned
       model: null                # null = the bundled model (navstack/data/models/)
       orientations: 8
-      # The score is a calibrated collision probability (navstack evaluate: ECE ~1%);
-      # cells the map shows occupied score above every prediction.
-      threshold: 0.9             # LETHAL only at high confidence: a prediction is not a wall
+      # The score is a calibrated collision probability (navstack evaluate: ECE ~2%; the
+      # bundled model's never exceeds 0.53); cells the map shows occupied score above every
+      # prediction. Settings chosen on the validation split's benchmark pairs.
+      threshold: 0.5             # LETHAL only where a collision is more likely than not
       graded: true               # below it, a cost in the robot's C-space the planner avoids
       graded_min: 0.3            #   when it can and crosses when it must
       graded_cost: 150
       clear_swept: true          # cells the body swept without a bump are free from then on
-      confirm_radius: 3.0        # a bump confirms the prediction it met (glass, a table top)
-      confirm_min: 0.2
+      confirm_radius: 1.0        # a bump confirms the prediction it met (glass, a table top)
+      confirm_min: 0.3
       confirm_lethal: true
       # speed_limit: 0.3         # optional: slow down near unproven predictions (m/s)
     - name: bumper_layer

@@ -22,6 +22,7 @@ prints the table. Exit status 2 on bad input (one line naming the file and key).
 from __future__ import annotations
 
 import argparse
+import re
 import shlex
 import sys
 import time
@@ -70,6 +71,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="add a stack config file as configuration NAME (on the exploration map); repeatable",
     )
     p.add_argument("--workers", type=_positive_int, default=2, help="processes (default 2)")
+    p.add_argument(
+        "--stem",
+        type=_stem,
+        help="results file name (default nav_benchmark, or nav_benchmark_<splits> for other "
+        "splits)",
+    )
     p.add_argument("--out", type=Path, help="raw task files (default out/<stem>/)")
     p.add_argument(
         "--results", type=Path, default=DEFAULT_RESULTS, help="results folder (experiments/results)"
@@ -81,6 +88,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p.parse_args(argv)
+
+
+def _stem(text: str) -> str:
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", text):
+        raise argparse.ArgumentTypeError(f"must be a plain file name, got {text!r}")
+    return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,6 +120,8 @@ def _run(args: argparse.Namespace, argv: list[str]) -> int:
 
     splits = bm.split_list(args.split)
     stem = "nav_benchmark" if splits == bm.DEFAULT_SPLITS else "nav_benchmark_" + "_".join(splits)
+    if args.stem:
+        stem = args.stem
     worlds = bm.parse_worlds(args.worlds) if args.worlds else bm.split_world_list(splits)
     configs = bm.select_configs(
         None if args.configs is None else [c.strip() for c in args.configs.split(",") if c.strip()],

@@ -8,7 +8,11 @@
         Drive (selector, reactive)
           GoalCheck: GoalReached
           Navigate (sequence, reactive): ComputePath, FollowPath
-          Recovery (sequence): CountRecovery, ClearObstacleLayer, Spin, Wait
+          Recovery (sequence): CountRecovery, ClearObstacleLayer, RelaxPredictions, Spin, Wait
+
+``RelaxPredictions`` acts only when the planner found no way to the goal: the layers soften
+what they only believe (:meth:`navstack.costmap.Layer.relax`), so a prediction never keeps the
+robot from a goal that the map's obstacles and its bumps leave open.
 
 ``StillNavigating`` stops the tick once a leaf has ended the run (a give-up in the bump
 reaction), so nothing after it plans, counts a recovery or turns a failure into a success.
@@ -81,6 +85,7 @@ class NavContext(Protocol):
     def compute_path(self) -> bool: ...
     def follow_path(self) -> bool: ...
     def clear_obstacle_layer(self) -> None: ...
+    def relax_layers(self) -> bool: ...
     def start_spin(self) -> None: ...
     def spin_step(self) -> bool: ...
     def fired(self, name: str) -> None: ...
@@ -200,6 +205,16 @@ class ClearObstacleLayer(_Leaf):
         return Status.SUCCESS
 
 
+class RelaxPredictions(_Leaf):
+    def initialise(self) -> None:  # logged only when it softens something (see update)
+        pass
+
+    def update(self) -> Status:
+        if self.ctx.relax_layers():
+            self.ctx.fired(self.name)
+        return Status.SUCCESS
+
+
 class Spin(_Leaf):
     def initialise(self) -> None:
         super().initialise()
@@ -247,6 +262,7 @@ def build_tree(ctx: NavContext) -> py_trees.behaviour.Behaviour:
         children=[
             CountRecovery("CountRecovery", ctx),
             ClearObstacleLayer("ClearObstacleLayer", ctx),
+            RelaxPredictions("RelaxPredictions", ctx),
             Spin("Spin", ctx),
             Wait("Wait", ctx),
         ],

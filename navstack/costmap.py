@@ -317,6 +317,9 @@ class Layer:
     - the controller, each cycle it drives: :meth:`speed_limit` at the robot's pose (the
       lowest limit of all layers caps the forward speed, as Nav2's speed filter);
     - recoveries: :meth:`reset` on the :attr:`clearable` layers (transient observations);
+      when the planner found no path (or the goal or start blocked), :meth:`relax` on every
+      layer: what is belief rather than proof (a prediction) is softened to a cost the planner
+      may cross, for the rest of the run;
     - memory: :meth:`state` gives what the layer would keep across runs and restarts (JSON
       types and numpy arrays, or None), :meth:`restore` takes it back, in a fresh layer of
       the same type, maybe in another process (``Navigator.snapshot`` / ``restore``);
@@ -459,6 +462,13 @@ class Layer:
     def reset(self) -> None:
         """Drop transient observations (a recovery's clearing of a :attr:`clearable` layer)."""
 
+    def relax(self) -> bool:
+        """The planner found no way to the goal: soften the obstacles this layer only believes
+        in (predictions, not proof: a mark it saw or hit stays) to the highest cost short of
+        one, so the planner crosses them when nothing else leads there. Lasts until the layer
+        is made afresh (not memory). True when some cost changed."""
+        return False
+
     # -- helpers -------------------------------------------------------------------------------
     def combine_into(self, master: Costmap, bounds: Bounds, own: np.ndarray) -> None:
         """Combine the layer's full-grid uint8 ``own`` costs into ``master`` within ``bounds``."""
@@ -589,6 +599,10 @@ class LayeredCostmap:
         for layer in self._layers:
             if layer.clearable:
                 layer.reset()
+
+    def relax(self) -> list[str]:
+        """:meth:`Layer.relax` on every layer; the names of those whose costs changed."""
+        return [layer.name for layer in self._layers if layer.relax()]
 
     def close(self) -> None:
         """Close every layer (:meth:`Layer.close`)."""

@@ -11,6 +11,7 @@ and :meth:`Navigator.restore`.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -29,6 +30,11 @@ from navstack.planning.dwa import DwaController, DwaResult
 from navstack.planning.paths import path_blocked
 from navstack.planning.smoother import VelocitySmoother
 from navstack.recoveries import BackUp, ProgressChecker, Spin
+
+log = logging.getLogger("navstack.navigator")
+
+#: The planner's reasons after which the layers may relax their beliefs.
+_PLANNER_BLOCKED = frozenset({"no_path", "goal_occupied", "start_occupied"})
 
 
 @dataclass
@@ -338,6 +344,18 @@ class Navigator:
     def clear_obstacle_layer(self) -> None:
         self.costmap.clear()
         self._replan = True
+
+    def relax_layers(self) -> bool:
+        """After the planner failed to find a way (not the controller), let the layers soften
+        their beliefs; True when some cost changed (and a replan is due)."""
+        if self.state.reason not in _PLANNER_BLOCKED:
+            return False
+        names = self.costmap.relax()
+        if not names:
+            return False
+        log.info("no path to the goal: %s softened, replanning", ", ".join(names))
+        self._replan = True
+        return True
 
     def start_spin(self) -> None:
         self.progress.reset()

@@ -13,8 +13,8 @@ costmap:
       model: null
       orientations: 8
       threshold: 0.5
-      confirm_radius: 3.0
-      confirm_min: 0.2
+      confirm_radius: 1.0
+      confirm_min: 0.3
       confirm_lethal: true
       speed_limit: 0.3
       speed_limit_score: 0.3

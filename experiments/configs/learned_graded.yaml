@@ -1,5 +1,5 @@
-# Ablation: the learned layer's cost semantics alone (issue 9, item 2): lethal only above 0.9,
-# a graded C-space cost below it. Used by experiments/nav_benchmark.py.
+# Ablation: the learned layer's cost semantics alone (issue 9, item 2): a graded C-space cost
+# below the lethal threshold. Used by experiments/nav_benchmark.py.
 
 costmap:
   robot_radius: 0.275
@@ -12,7 +12,7 @@ costmap:
       type: learned
       model: null
       orientations: 8
-      threshold: 0.9
+      threshold: 0.5
       graded: true
       graded_min: 0.3
       graded_cost: 150

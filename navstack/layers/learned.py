@@ -158,21 +158,22 @@ def scores_to_costs(
     Above ``threshold`` LETHAL; with ``graded``, a known cell within ``radius_cells`` of a
     cell scoring in [graded_min, threshold] costs ``graded_cost * s / threshold`` for the
     highest such score s (``min(1, s / graded_full)`` when given), since the robot's centre
-    there would put its body on that cell; and
-    one within ``radius_cells`` of a ``hard`` cell the highest cost short of an obstacle.
+    there would put its body on that cell; and one within ``radius_cells`` of a ``hard`` cell
+    (graded or not) the highest cost short of an obstacle, unless it is LETHAL itself.
     """
     costs = np.full(scores.shape, NO_INFORMATION, dtype=np.uint8)
     known = ~np.isnan(scores)
     s = np.where(known, scores, 0.0)
     costs[known] = FREE_SPACE
+    r = math.floor(radius_cells)
+    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+    disc = dr**2 + dc**2 <= radius_cells**2 + 1e-9
+
+    def spread(a: np.ndarray) -> np.ndarray:  # the highest value within the robot's radius
+        return maximum_filter(a, footprint=disc, mode="constant") if r > 0 else a
+
+    cost = np.zeros(scores.shape, dtype=np.float64)
     if graded:
-        r = math.floor(radius_cells)
-        dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-        disc = dr**2 + dc**2 <= radius_cells**2 + 1e-9
-
-        def spread(a: np.ndarray) -> np.ndarray:  # the highest value within the robot's radius
-            return maximum_filter(a, footprint=disc, mode="constant") if r > 0 else a
-
         g = np.where((s >= graded_min) & (s <= threshold), s, 0.0)
         if g.any():
             g = spread(g)
@@ -180,9 +181,9 @@ def scores_to_costs(
         cost = np.minimum(
             np.rint(graded_cost * np.minimum(g / full, 1.0)), INSCRIBED_INFLATED_OBSTACLE - 1
         )
-        if hard is not None and hard.any():
-            cost[spread(hard)] = INSCRIBED_INFLATED_OBSTACLE - 1
-        costs[known] = cost[known].astype(np.uint8)
+    if hard is not None and hard.any():
+        cost[spread(hard)] = INSCRIBED_INFLATED_OBSTACLE - 1
+    costs[known] = cost[known].astype(np.uint8)
     costs[known & (s > threshold)] = LETHAL_OBSTACLE
     return costs
 
@@ -238,6 +239,8 @@ class LearnedLayer(CostLayer):
         self._trinary: np.ndarray | None = None
         self._proven: np.ndarray | None = None
         self._confirmed: np.ndarray | None = None
+        #: Set by :meth:`relax`: the cells it softened (a bump since confirms them again).
+        self._soft: np.ndarray | None = None
         #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
         #: (rows, cols) float32 scores the costs come from: calibrated, fused with the map.
@@ -292,6 +295,8 @@ class LearnedLayer(CostLayer):
             if not hit.any():
                 return
             self._confirmed[sl] |= hit
+            if self._soft is not None:
+                self._soft[sl] &= ~hit  # found again: as strict as before the relaxing
             self._refresh(win)
 
     def on_pose(self, pose: Pose, velocity: tuple[float, float], time: float) -> None:
@@ -313,6 +318,27 @@ class LearnedLayer(CostLayer):
                 int(new[:, 1].max()) + 1,
             )
             self._refresh(win)
+
+    def relax(self) -> bool:
+        """No path: the predictions above the threshold and the confirmed cells cost the most
+        a cell can short of an obstacle from now on, so the planner crosses them when nothing
+        else leads to the goal; a bump there confirms what it meets again. The map's occupied
+        cells stay LETHAL. Once per layer (a fresh navigator starts strict again)."""
+        if self._soft is not None or self.scores is None or self._grid is None:
+            return False
+        with self._lock:
+            self._soft = (np.nan_to_num(self.scores, nan=0.0) > self.params.threshold) & (
+                self._trinary != OCCUPIED
+            )
+            if not self._soft.any():
+                return False
+            self._refresh(None)
+        return True
+
+    @property
+    def relaxed(self) -> bool:
+        """Whether :meth:`relax` has softened the predictions."""
+        return self._soft is not None
 
     def speed_limit(self, pose: Pose) -> float | None:
         """``speed_limit`` while an unproven prediction (not a cell the map shows occupied)
@@ -537,8 +563,13 @@ class LearnedLayer(CostLayer):
         if self.scores is None or self.scores.shape != info.shape:
             self.scores = np.full(info.shape, np.nan, dtype=np.float32)
         self.scores[sl] = scores
+        if self._soft is not None:  # relaxed: crossed when nothing else leads to the goal
+            soft = self._soft[sl] & (self._trinary[sl] != OCCUPIED)
+            scores = scores.copy()
+            scores[soft] = p.threshold
+            hard = soft if hard is None else hard | soft
         costs = scores_to_costs(
-            self.scores[sl],
+            scores,
             p.threshold,
             graded=p.graded,
             graded_min=p.graded_min,

@@ -9,7 +9,11 @@ the rest with weighted critics (lower is better):
 - ``path_dist``: distance (m) from the rollout's end to the local path, x path_distance_bias;
 - ``goal_dist``: distance (m) from the rollout's end to the local goal, the path point
   ``lookahead_distance`` ahead of the robot's projection (or the path end), x goal_distance_bias;
-- ``obstacle``: highest normalised cost (cost / 252) along the rollout, x occdist_scale;
+- ``obstacle``: highest normalised cost (cost / 252) along the rollout, x occdist_scale; with
+  ``follow_forced_crossings``, not while the path crosses the highest cost short of an
+  obstacle (252) within ``lookahead_distance``: the planner crosses such a cell only when
+  nothing else leads to the goal (a prediction it must cross), and a rollout must not be kept
+  from following it there;
 - ``heading``: |yaw error| (rad) between the rollout's end heading and the path direction at its
   nearest path point, x heading_bias;
 - ``oscillation``: Nav2 OscillationCritic: after the commanded v or omega changed sign, a
@@ -77,6 +81,8 @@ class DwaParams:
     path_distance_bias: float = 32.0
     goal_distance_bias: float = 24.0
     occdist_scale: float = 10.0
+    #: No obstacle critic while the path must cross a 252 cell (see the module docstring).
+    follow_forced_crossings: bool = True
     heading_bias: float = 10.0
     oscillation_scale: float = 100.0
     oscillation_reset_dist: float = 0.05
@@ -289,6 +295,11 @@ class DwaController:
                 DwaResult(0.0, 0.0, False, "no_valid_trajectory", local_goal=local_goal)
             )
 
+        near = dense[(arc >= s0) & (arc <= s0 + p.lookahead_distance)]
+        if p.follow_forced_crossings and len(near):
+            pc = sample_grid(costs, info, near[None, :, :], LETHAL_OBSTACLE)[0]
+            if np.any(pc == MAX_NON_OBSTACLE):
+                max_cost = np.maximum(max_cost - 1.0, 0.0)
         end = traj[:, -1, :]
         d = np.hypot(end[:, None, 0] - local[None, :, 0], end[:, None, 1] - local[None, :, 1])
         nearest = np.argmin(d, axis=1)

@@ -30,6 +30,7 @@ class FakeNav:
     reason: str = ""
     n_collisions: int = 0
     n_recoveries: int = 0
+    relaxes: bool = False
     _backup_left: int = 0
     _spin_left: int = 0
 
@@ -101,6 +102,10 @@ class FakeNav:
 
     def clear_obstacle_layer(self) -> None:
         self.calls.append("clear_obstacle_layer")
+
+    def relax_layers(self) -> bool:
+        self.calls.append("relax_layers")
+        return self.relaxes
 
     def start_spin(self) -> None:
         self.calls.append("start_spin")
@@ -200,12 +205,14 @@ def test_a_failed_path_leads_to_recovery_clear_spin_wait_in_order():
             break
     assert node(root, "Recovery").status == Status.SUCCESS
     recovery_calls = [c for c in nav.calls if c != "compute_path"]
-    assert recovery_calls[:4] == [
+    assert recovery_calls[:5] == [
         "count_recovery",
         "clear_obstacle_layer",
+        "relax_layers",
         "start_spin",
         "spin_step",
     ]
+    assert "RelaxPredictions" not in nav.log  # logged only when a layer softened something
     assert recovery_calls.count("spin_step") == 2
     assert recovery_calls.index("stop") > recovery_calls.index("spin_step")  # Wait stands still
     assert nav.log[:4] == ["CountRecovery", "ClearObstacleLayer", "Spin", "Wait"]
@@ -265,6 +272,7 @@ def test_the_tree_gives_up_when_collisions_exceed_max_collisions():
         "Recovery",
         "CountRecovery",
         "ClearObstacleLayer",
+        "RelaxPredictions",
         "Spin",
         "Wait",
     ],
@@ -272,3 +280,12 @@ def test_the_tree_gives_up_when_collisions_exceed_max_collisions():
 def test_render_tree_names_every_node(name):
     text = render_tree(build_tree(FakeNav()))
     assert name in text.split()
+
+
+def test_relax_predictions_is_logged_when_a_layer_softened_something():
+    nav = FakeNav(path_ok=False, relaxes=True)
+    root = build_tree(nav)
+    for _ in range(6):
+        tick(root, nav)
+    assert "RelaxPredictions" in nav.log
+    assert nav.log.index("RelaxPredictions") > nav.log.index("ClearObstacleLayer")

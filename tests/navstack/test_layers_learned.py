@@ -283,8 +283,9 @@ def test_the_learned_config_builds_the_costmap_with_the_layer_in_order(tmp_path)
     ]
     learned = costmap.layer("learned_layer")
     assert isinstance(learned, LearnedLayer)
-    assert (learned.params.threshold, learned.params.orientations) == (0.9, 8)
-    assert learned.params.graded and learned.params.clear_swept and learned.params.confirm_radius > 0
+    assert (learned.params.threshold, learned.params.orientations) == (0.5, 8)
+    params = learned.params
+    assert params.graded and params.clear_swept and params.confirm_radius > 0
     assert learned.probabilities.shape == grid.info.shape and learned.segmentations == 1
     costmap.update()
     assert (costmap.costs[learned.costs == LETHAL_OBSTACLE] >= LETHAL_OBSTACLE).all()
@@ -443,3 +444,57 @@ def test_a_bump_where_nothing_was_predicted_confirms_nothing():
     layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
     np.testing.assert_array_equal(layer.costs, before)
     assert layer.consumes_bumps and not _layer(random_model(0)).consumes_bumps
+
+
+def test_relax_softens_predictions_but_not_the_maps_obstacles():
+    grid = room()
+    lc, layer = _in_costmap(centre_model(0.8, 0.9), threshold=0.5)
+    free = grid.trinary() == 0.0
+    occupied = grid.trinary() == 1.0
+    assert (layer.costs[free] == LETHAL_OBSTACLE).all()  # every free cell predicted
+    assert not layer.relaxed
+    assert layer.relax() and layer.relaxed
+    lc.update()
+    assert (layer.costs[free] == INSCRIBED_INFLATED_OBSTACLE - 1).all()  # crossable at a price
+    assert (layer.costs[occupied] == LETHAL_OBSTACLE).all()  # the laser saw these
+    assert (lc.costs[occupied] == LETHAL_OBSTACLE).all()
+    assert not layer.relax()  # once
+    assert layer.state() is None  # not memory: a fresh layer starts strict
+    _, fresh = _in_costmap(centre_model(0.8, 0.9), threshold=0.5)
+    assert (fresh.costs[free] == LETHAL_OBSTACLE).all()
+
+
+def test_relax_with_nothing_lethal_changes_nothing():
+    _, layer = _in_costmap(centre_model(0.3, 0.9), threshold=0.5, graded=True)
+    before = layer.costs.copy()
+    assert not layer.relax()
+    np.testing.assert_array_equal(layer.costs, before)
+
+
+def test_a_bump_after_relaxing_confirms_what_it_met_again():
+    from navstack.observations import Bump
+
+    grid = room()
+    lc, layer = _in_costmap(
+        centre_model(0.3, 0.9), confirm_radius=0.3, graded=True, confirm_lethal=True
+    )
+    point = grid.info.cell_to_world(np.array([20, 17]))
+    far = grid.info.cell_to_world(np.array([20, 28]))
+    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    assert layer.costs[20, 17] == LETHAL_OBSTACLE
+    assert layer.relax()
+    lc.update()
+    assert layer.costs[20, 17] == INSCRIBED_INFLATED_OBSTACLE - 1
+    layer.on_bump(Bump(time=2.0, point=tuple(far), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    lc.update()
+    assert layer.costs[20, 28] == LETHAL_OBSTACLE  # found again: lethal
+    assert layer.costs[20, 17] == INSCRIBED_INFLATED_OBSTACLE - 1  # the first stays soft
+
+
+def test_scores_to_costs_hard_cells_cost_the_most_short_of_an_obstacle_without_grading():
+    scores = np.zeros((7, 7), dtype=np.float32)
+    hard = np.zeros((7, 7), dtype=bool)
+    hard[3, 3] = True
+    costs = scores_to_costs(scores, 0.5, radius_cells=1.0, hard=hard)
+    assert costs[3, 3] == costs[3, 4] == INSCRIBED_INFLATED_OBSTACLE - 1
+    assert costs[4, 4] == FREE_SPACE and costs[0, 0] == FREE_SPACE

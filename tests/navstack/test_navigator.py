@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from navstack.config import StackConfig, config_from_dict, load_config
-from navstack.costmap import LETHAL_OBSTACLE, Layer
+from navstack.costmap import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Bounds, Layer
 from navstack.experience import CollisionExample, ExperienceStore, read_examples
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.layers.bumper import BumperLayer
@@ -318,3 +318,54 @@ def test_a_corrupt_middle_line_loses_that_line_only_with_a_warning_naming_it(tmp
     store.add(_example(1))
     with pytest.warns(UserWarning, match=r"exp\.jsonl: line 2 skipped"):
         assert read_examples(path) == [_example(0), _example(1)]
+
+
+class _Belief(Layer):
+    """A wall across the room that the layer only believes in: LETHAL until relaxed."""
+
+    type_name = "belief"
+    softens: ClassVar[bool] = True
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.relaxed = False
+
+    def update_costs(self, master, bounds):
+        rc = master.info.world_to_cell(np.array([[2.5, 0.0]]))[0]
+        value = INSCRIBED_INFLATED_OBSTACLE - 1 if self.relaxed else LETHAL_OBSTACLE
+        master.costs[:, rc[1] - 1 : rc[1] + 2] = np.maximum(
+            master.costs[:, rc[1] - 1 : rc[1] + 2], value
+        )
+
+    def relax(self):
+        if self.relaxed or not self.softens:
+            return False
+        self.relaxed = True
+        self.touch(Bounds.of_info(self.info))
+        return True
+
+
+class _BeliefEntryPoint:
+    value = "tests:_Belief"
+
+    def load(self):
+        return _Belief
+
+
+@pytest.mark.parametrize("softens", [True, False])
+def test_a_belief_that_closes_every_way_is_crossed_after_relaxing(monkeypatch, softens):
+    import navstack.costmap as costmap_mod
+
+    registry = {**costmap_mod.layer_registry(), "belief": _BeliefEntryPoint()}
+    monkeypatch.setattr(costmap_mod, "layer_registry", lambda: registry)
+    monkeypatch.setattr(_Belief, "softens", softens)
+    plugins = [{"type": "static"}, {"type": "belief"}, {"type": "inflation"}]
+    nav = Navigator(config=config_from_dict({"costmap": {"plugins": plugins}}), occupancy=room())
+    drive(nav, GOAL, time_limit=60.0)
+    names = [name for _, name in nav.state.fired]
+    if softens:
+        assert nav.state.status == "succeeded"
+        assert names.count("RelaxPredictions") == 1 and nav.state.recoveries == 1
+    else:  # a layer that cannot soften keeps the old answer: no path, with the reason
+        assert nav.state.reason == "recoveries_exhausted: no_path"
+        assert "RelaxPredictions" not in names

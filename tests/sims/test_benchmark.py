@@ -112,13 +112,15 @@ def test_the_benchmark_writes_its_pairs_task_files_and_results(smoke) -> None:
 def test_results_do_not_depend_on_the_number_of_workers(smoke, tmp_path: Path) -> None:
     out1, results1 = smoke
     out2, results2 = tmp_path / "out", tmp_path / "results"
-    rc = CLI.main([*SMOKE, "--workers", "2", "--out", str(out2), "--results", str(results2)])
-    assert rc == 0
+    args = ["--workers", "2", "--out", str(out2), "--results", str(results2), "--stem", "two"]
+    assert CLI.main([*SMOKE, *args]) == 0
     assert (out2 / "pairs.json").read_bytes() == (out1 / "pairs.json").read_bytes()
     for name in TASK_FILES:
         assert _runs(out2 / "tasks" / name) == _runs(out1 / "tasks" / name)
-    csv = "nav_benchmark.csv"
-    assert (results2 / csv).read_text() == (results1 / csv).read_text()
+    assert sorted(p.name for p in results2.iterdir()) == [
+        f"two.{e}" for e in ("csv", "json", "md", "png")
+    ]
+    assert (results2 / "two.csv").read_text() == (results1 / "nav_benchmark.csv").read_text()
 
 
 def test_an_interrupted_benchmark_redoes_only_its_unfinished_tasks(smoke, tmp_path: Path) -> None:
@@ -182,6 +184,13 @@ def test_bad_worlds_configs_and_config_files_exit_2_in_one_line(tmp_path: Path, 
     assert CLI.main(["--split", "test+holdout", *out]) == 2
     _one_line_error(capsys, "--split", "'holdout'")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_results_stem_that_is_not_a_plain_file_name_is_refused(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        CLI.main(["--stem", "../nav", "--quiet"])
+    assert exc.value.code == 2
+    assert "--stem: must be a plain file name" in capsys.readouterr().err
 
 
 def test_the_default_request_is_over_200_pairs_in_every_category_of_test_and_new() -> None:

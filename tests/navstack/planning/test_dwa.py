@@ -177,3 +177,24 @@ def test_empty_path_gives_a_zero_command_and_not_ok() -> None:
 def test_invalid_controller_parameters_raise_config_error_naming_the_key(key, value) -> None:
     with pytest.raises(ConfigError, match=key):
         DwaParams(**{key: value})
+
+
+def _crossing_drive(follow: bool) -> float:
+    """Metres driven in 6 s along a straight path through a 0.6 m band costing 252 (the
+    most short of an obstacle: a crossing the planner took because nothing else leads on)."""
+    costs, info = open_floor()
+    costs[:, 40:52] = 252
+    ctrl = DwaController(params=DwaParams(follow_forced_crossings=follow), robot_radius=RADIUS)
+    path = straight_path(0.5, 3.5, 2.0)
+    pose, vel = (0.9, 2.0, 0.0), (0.0, 0.0)
+    for _ in range(60):
+        r = ctrl.compute(pose, vel, path, (costs, info))
+        th = pose[2] + r.omega * 0.1
+        pose = (pose[0] + r.v * math.cos(th) * 0.1, pose[1] + r.v * math.sin(th) * 0.1, th)
+        vel = (r.v, r.omega)
+    return pose[0] - 0.9
+
+
+def test_the_controller_follows_a_path_through_a_cost_it_must_cross() -> None:
+    assert _crossing_drive(True) > 2.0  # through the band and beyond
+    assert _crossing_drive(False) < 1.2  # the obstacle critic alone holds it before the band
