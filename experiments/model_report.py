@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -107,10 +109,14 @@ def main() -> None:
         "Smallest per-map gains of the learned layer over occupancy only (AP points): "
         + ", ".join(f"{n} {100 * g:+.1f}" for g, n in worst[:5]),
         "",
-        "command: `python experiments/model_report.py "
-        + (f"--model {args.model} " if args.model != str(BUNDLED_MODEL) else "")
-        + (("--outside " + " ".join(args.outside)) if args.outside else "")
-        + "`",
+        "command: `"
+        + shlex.join(["python", "experiments/model_report.py", *sys.argv[1:]])
+        + "`"
+        + (
+            " (the outside folders are made by `experiments/outside_check.py`, see its docstring)"
+            if args.outside
+            else ""
+        ),
     ]
     (out / "model_report.md").write_text("\n".join(lines) + "\n")
     if "test" in cases_by:

@@ -70,7 +70,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         metavar="NAME=PATH",
         help="add a stack config file as configuration NAME (on the exploration map); repeatable",
     )
-    p.add_argument("--workers", type=_positive_int, default=2, help="processes (default 2)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="local: processes (default 2, 1 = this process); ray: tasks in flight (0 = all)",
+    )
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default="local",
+        help="where tasks run: a local process pool (default) or Ray (navstack[ray])",
+    )
+    p.add_argument(
+        "--address",
+        help="ray: the cluster to join ('auto' = a running one; default: start a local one)",
+    )
     p.add_argument(
         "--stem",
         type=_stem,
@@ -116,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace, argv: list[str]) -> int:
+    from navstack.executor import ExecutorSpec
     from sims import benchmark as bm
 
     splits = bm.split_list(args.split)
@@ -140,7 +156,7 @@ def _run(args: argparse.Namespace, argv: list[str]) -> int:
         worlds,
         out,
         settings,
-        workers=args.workers,
+        executor=ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address),
         overwrite=args.overwrite,
         progress=not args.quiet,
     )

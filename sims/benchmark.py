@@ -9,7 +9,8 @@ keeps its memory (bumper marks, a fine-tuned network, experience) from run to ru
 ``Navigator.snapshot()`` / ``restore()`` only, as ``sims.scenario.run_scenario`` does with
 ``memory.across_runs``. So one task is one (configuration, world) sequence of runs.
 
-Tasks run in a spawn-context process pool and each writes its records atomically to
+Tasks run on an executor (:mod:`navstack.executor`: this process, a local process pool, or
+Ray) and this process writes each one's records atomically, as it finishes, to
 ``OUT/tasks/<config>/<world>.jsonl``: a header line (the task's ``key``, a digest of the
 request: the world and its pairs, the effective stack config and its model checkpoint, the map,
 time limit, robot, seed), then one line per run. A rerun into the same ``OUT`` skips every task
@@ -42,6 +43,7 @@ import numpy as np
 
 from navstack.config import StackConfig, load_config
 from navstack.errors import NavstackError, ScenarioError
+from navstack.executor import ExecutorSpec, fan_out
 from navstack.fileio import atomic_write
 from sims.robot import RobotSpec
 from sims.scenario import MapSpec, SamplerSpec, resolve_map, run_once, sample_start_goal
@@ -459,8 +461,16 @@ def _record(task: Task, rec) -> dict[str, Any]:
 
 
 def run_task(task: Task, on_run: Callable[[], None] | None = None) -> list[dict]:
-    """Run one task and write its file atomically; returns its records. Torch (the learned
-    layer) runs on one thread, so results are the same in a worker and in this process."""
+    """Run one task and write its file atomically; returns its records."""
+    records, text = compute_task(task, on_run)
+    atomic_write(task.path, text)
+    return records
+
+
+def compute_task(task: Task, on_run: Callable[[], None] | None = None) -> tuple[list[dict], str]:
+    """Run one task: its records and the text of its file (written by the caller). Torch (the
+    learned layer) runs on one thread, so results are the same in a worker, on another machine
+    and in this process."""
     t0 = time.perf_counter()
     robot = task.robot
     threads = None
@@ -525,24 +535,12 @@ def run_task(task: Task, on_run: Callable[[], None] | None = None) -> list[dict]
         "wall_s": round(time.perf_counter() - t0, 3),
     }
     lines = [json.dumps(head, sort_keys=True)] + [json.dumps(r, sort_keys=True) for r in records]
-    atomic_write(task.path, "\n".join(lines) + "\n")
-    return records
+    return records, "\n".join(lines) + "\n"
 
 
-_QUEUE = None
-
-
-def _init_worker(queue) -> None:
-    global _QUEUE
-    _QUEUE = queue
-
-
-def _worker(index: int, task: Task) -> tuple[int, list[dict]]:
-    def tick() -> None:
-        if _QUEUE is not None:
-            _QUEUE.put(index)
-
-    return index, run_task(task, on_run=tick)
+def _remote_task(_shared: Any, task: Task) -> tuple[list[dict], str]:
+    """A task on an executor's worker (:mod:`navstack.executor`): the caller writes its file."""
+    return compute_task(task)
 
 
 @dataclass
@@ -592,17 +590,22 @@ def run_benchmark(
     settings: Settings = Settings(),
     *,
     workers: int = 2,
+    executor: ExecutorSpec | None = None,
     overwrite: bool = False,
     progress: bool = True,
     robot: RobotSpec = RobotSpec(),
 ) -> BenchmarkRun:
     """Sample (or find) the pairs, run every unfinished task, and gather all records.
 
-    ``overwrite`` redoes every task of this request and replaces ``pairs.json`` (only those
-    files); without it a file of another request is refused before anything runs.
+    Tasks run on ``executor`` (default: a local pool of ``workers`` processes); the task files
+    are written here, as each task finishes, and are the same on any executor. ``overwrite``
+    redoes every task of this request and replaces ``pairs.json`` (only those files); without
+    it a file of another request is refused before anything runs.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ScenarioError(f"--workers must be a positive integer, got {workers!r}")
+    if executor is None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ScenarioError(f"--workers must be a positive integer, got {workers!r}")
+        executor = ExecutorSpec(kind="local", workers=workers)
     t0 = time.perf_counter()
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -634,7 +637,7 @@ def run_benchmark(
     skipped = len(done)
     # The longest tasks first (the learned layer segments the map every run).
     todo.sort(key=lambda i: (not _learns(tasks[i]), -tasks[i].runs, i))
-    _run_tasks(tasks, todo, done, workers, progress)
+    _run_tasks(tasks, todo, done, executor, progress)
     records = [r for i in range(len(tasks)) for r in done[i]]
     walls: dict[str, dict[str, float]] = {}
     for t in tasks:
@@ -668,7 +671,11 @@ def _task_head(path: Path) -> dict:
 
 
 def _run_tasks(
-    tasks: list[Task], todo: list[int], done: dict[int, list[dict]], workers: int, progress: bool
+    tasks: list[Task],
+    todo: list[int],
+    done: dict[int, list[dict]],
+    executor: ExecutorSpec,
+    progress: bool,
 ) -> None:
     from tqdm import tqdm
 
@@ -682,59 +689,19 @@ def _run_tasks(
         dynamic_ncols=True,
     )
     try:
-        if workers == 1 or len(todo) <= 1:
+        if executor.kind == "local" and (executor.workers == 1 or len(todo) <= 1):
             for i in todo:
                 bar.set_postfix_str(f"{tasks[i].config} {tasks[i].pairs.world}", refresh=False)
                 done[i] = run_task(tasks[i], on_run=lambda: bar.update(1))
             return
-        _run_pool(tasks, todo, done, workers, bar)
+        for k, (records, text) in fan_out(_remote_task, [tasks[i] for i in todo], spec=executor):
+            i = todo[k]
+            atomic_write(tasks[i].path, text)
+            done[i] = records
+            bar.update(tasks[i].runs)
+            bar.set_postfix_str(f"{tasks[i].config} {tasks[i].pairs.world}", refresh=False)
     finally:
         bar.close()
-
-
-def _run_pool(tasks, todo, done, workers, bar) -> None:
-    import queue as queue_mod
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from multiprocessing import get_context
-
-    ctx = get_context("spawn")
-    ticks = ctx.Queue()
-    counted = dict.fromkeys(todo, 0)
-
-    def drain() -> None:
-        while True:
-            try:
-                i = ticks.get_nowait()
-            except queue_mod.Empty:
-                return
-            if i not in done and counted[i] < tasks[i].runs:
-                counted[i] += 1
-                bar.update(1)
-
-    pool = ProcessPoolExecutor(
-        max_workers=min(workers, len(todo)),
-        mp_context=ctx,
-        initializer=_init_worker,
-        initargs=(ticks,),
-    )
-    try:
-        pending = {pool.submit(_worker, i, tasks[i]) for i in todo}
-        while pending:
-            finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-            drain()
-            for fut in finished:
-                i, recs = fut.result()
-                done[i] = recs
-                bar.update(tasks[i].runs - counted[i])
-                counted[i] = tasks[i].runs
-                bar.set_postfix_str(f"{tasks[i].config} {tasks[i].pairs.world}", refresh=False)
-    except BaseException:
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise
-    else:
-        pool.shutdown(wait=True)
-    finally:
-        ticks.close()
 
 
 # -- aggregation ----------------------------------------------------------------------------

@@ -7,6 +7,7 @@ import json
 import os
 
 from navstack.argtypes import bounded_float, seed_int
+from navstack.executor import ExecutorSpec
 from navstack.learning.dataset import MANIFEST
 from sims.collection import collect
 from sims.driving import CollectionParams
@@ -38,7 +39,19 @@ def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
         "--workers",
         type=int,
         default=max(os.cpu_count() or 1, 1),
-        help="worker processes (default: all cores); results do not depend on it",
+        help="local: worker processes (default: all cores); ray: jobs in flight (0 = as many "
+        "as the cluster takes); results do not depend on it",
+    )
+    parser.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default="local",
+        help="where the per-world jobs run: a local process pool (default) or Ray "
+        "(navstack[ray]; --out must be a path every worker writes to)",
+    )
+    parser.add_argument(
+        "--address",
+        help="ray: the cluster to join ('auto' = a running one; default: start a local one)",
     )
     parser.add_argument("--seed", type=seed_int, default=0, help="collection seed (default 0)")
     parser.add_argument(
@@ -94,7 +107,7 @@ def run_collect(args: argparse.Namespace) -> int:
         args.split,
         args.out,
         args.examples,
-        workers=args.workers,
+        executor=ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address),
         seed=args.seed,
         overwrite=args.overwrite,
         resume=args.resume,

@@ -4,8 +4,10 @@
 explored occupancy map and world.json, the example table, and a manifest. Each world is one
 job, labelled by ``sims.driving.collect_world`` and seeded by
 ``SeedSequence(seed).spawn(worlds)[index]``, so the bytes written do not depend on the number
-of worker processes. Workers are ``spawn``-context processes, so a script that calls
-``collect(..., workers > 1)`` needs the usual ``if __name__ == "__main__":`` guard. A finished
+of workers or the executor (:mod:`navstack.executor`: this process, a local pool, or Ray;
+on a cluster of several machines ``out`` must be a path every worker writes to). Local
+workers are ``spawn``-context processes, so a script that calls ``collect(..., workers > 1)``
+needs the usual ``if __name__ == "__main__":`` guard. A finished
 job leaves a part file, so ``resume`` redoes only the worlds an interrupted run did not finish.
 The ``navstack collect`` command line is ``sims.collect_cli``.
 """
@@ -16,14 +18,13 @@ import hashlib
 import json
 import os
 import shutil
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 
 from navstack.errors import ConfigError, NavstackError
+from navstack.executor import ExecutorSpec, fan_out
 from navstack.fileio import atomic_write
 from navstack.learning.dataset import (
     COLUMNS,
@@ -191,6 +192,7 @@ def collect(
     seed: int = 0,
     overwrite: bool = False,
     *,
+    executor: ExecutorSpec | None = None,
     resume: bool = False,
     worlds: list[tuple[str, int]] | None = None,
     params: CollectionParams = CollectionParams(),
@@ -206,8 +208,10 @@ def collect(
     """
     if isinstance(examples, bool) or not isinstance(examples, int) or examples < 1:
         raise ConfigError(f"collect: --examples must be a positive integer, got {examples!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"collect: --workers must be a positive integer, got {workers!r}")
+    if executor is None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ConfigError(f"collect: --workers must be a positive integer, got {workers!r}")
+        executor = ExecutorSpec(kind="local", workers=workers)
     pairs = list(split_worlds(split) if worlds is None else worlds)
     if not pairs:
         raise ConfigError(f"collect: split {split!r} has no worlds")
@@ -242,7 +246,7 @@ def collect(
     _run_all(
         todo,
         results,
-        workers,
+        executor,
         total=examples,
         done=sum(counts[i] for i in results),
         desc=f"collect {split}",
@@ -256,7 +260,7 @@ def collect(
 def _run_all(
     todo: list[_Job],
     results: dict[int, _Result],
-    workers: int,
+    executor: ExecutorSpec,
     *,
     total: int,
     done: int,
@@ -269,27 +273,16 @@ def _run_all(
         total=total, initial=done, unit="ex", desc=desc, disable=not progress, dynamic_ncols=True
     )
     try:
-        if workers <= 1 or len(todo) <= 1:
-            for job in todo:
-                results[job.index] = r = _run_job(job)
-                bar.set_postfix_str(r.name, refresh=False)
-                bar.update(job.examples)
-            return
-        ctx = get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx) as pool:
-            futures = {pool.submit(_run_job, job): job for job in todo}
-            try:
-                for fut in as_completed(futures):
-                    r = fut.result()
-                    results[r.index] = r
-                    bar.set_postfix_str(r.name, refresh=False)
-                    bar.update(futures[fut].examples)
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+        for k, r in fan_out(_remote_job, todo, spec=executor):
+            results[r.index] = r
+            bar.set_postfix_str(r.name, refresh=False)
+            bar.update(todo[k].examples)
     finally:
         bar.close()
+
+
+def _remote_job(_shared: object, job: _Job) -> _Result:
+    return _run_job(job)
 
 
 def _finish_dataset(

@@ -123,6 +123,27 @@ def test_results_do_not_depend_on_the_number_of_workers(smoke, tmp_path: Path) -
     assert (results2 / "two.csv").read_text() == (results1 / "nav_benchmark.csv").read_text()
 
 
+def test_the_benchmark_on_ray_writes_the_same_records(smoke, tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    out1, results1 = smoke
+    out2, results2 = tmp_path / "out", tmp_path / "results"
+    args = ["--executor", "ray", "--workers", "2", "--out", str(out2), "--results", str(results2)]
+    try:
+        assert CLI.main([*SMOKE, *args]) == 0
+    finally:
+        ray.shutdown()
+    for name in TASK_FILES:
+        assert _runs(out2 / "tasks" / name) == _runs(out1 / "tasks" / name)
+    csv = "nav_benchmark.csv"
+    assert (results2 / csv).read_text() == (results1 / csv).read_text()
+
+
+def test_an_address_without_ray_is_a_one_line_error(tmp_path: Path, capsys) -> None:
+    out = ["--out", str(tmp_path / "out"), "--results", str(tmp_path / "r"), "--quiet"]
+    assert CLI.main(["--worlds", WORLDS, "--address", "auto", *out]) == 2
+    _one_line_error(capsys, "--address is for --executor ray only")
+
+
 def test_an_interrupted_benchmark_redoes_only_its_unfinished_tasks(smoke, tmp_path: Path) -> None:
     out = tmp_path / "out"
     shutil.copytree(smoke[0], out)

@@ -94,6 +94,26 @@ def test_collection_is_byte_identical_for_one_and_two_workers(tiny, tmp_path):
     assert _digests(out) == _digests(tiny)
 
 
+def test_collection_on_ray_is_byte_identical_to_one_process(tiny, tmp_path):
+    ray = pytest.importorskip("ray")
+    from navstack.executor import ExecutorSpec
+
+    try:
+        out = collect(
+            "val",
+            tmp_path / "ray",
+            301,
+            executor=ExecutorSpec(kind="ray", workers=2),
+            seed=3,
+            worlds=TINY_WORLDS,
+            params=FAST,
+            progress=False,
+        )
+    finally:
+        ray.shutdown()
+    assert _digests(out) == _digests(tiny)
+
+
 def test_a_non_empty_output_directory_without_overwrite_is_an_error(tiny):
     with pytest.raises(NavstackError, match="not empty.*--overwrite"):
         collect("val", tiny, 301, seed=3, worlds=TINY_WORLDS, params=FAST, progress=False)

@@ -1,0 +1,114 @@
+"""Scaling: navigation benchmark tasks on 1 and 2 local workers and on a local Ray cluster.
+
+Runs the same batch of navigation-benchmark tasks (``sims.benchmark``: one configuration in
+one world, its pairs driven one after another, map exploration included) in this process,
+in a local pool of 2 processes and on a local Ray instance with 2 CPUs, and prints each
+one's throughput against the one-process baseline measured in the same run. It also
+measures the per-task overhead of each executor with tasks that do nothing (scheduling,
+pickling, the result's trip back), and from the task time T and the overhead o that the
+driver pays for every task in turn predicts the efficiency at N workers as
+``(T / N) / (T / N + o)``, stated as a prediction, not a measurement: it ignores the
+cluster's network and the workers' start-up (paid once per batch).
+
+    python benchmarks/bench_executor.py [--worlds bathroom:200,bedroom:200,...] [--pairs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from navstack.executor import ExecutorSpec, fan_out
+from sims import benchmark as bm
+
+
+def _noop(shared, item):
+    return item
+
+
+def _overhead(spec: ExecutorSpec, n: int) -> float:
+    """Seconds per task of tasks that do nothing, after a warm-up batch (workers started)."""
+    list(fan_out(_noop, range(spec.workers * 2 or 4), spec=spec))
+    t0 = time.perf_counter()
+    list(fan_out(_noop, range(n), spec=spec))
+    return (time.perf_counter() - t0) / n
+
+
+def _batch(spec: ExecutorSpec, worlds, pairs: int) -> tuple[float, int]:
+    configs = bm.select_configs(["baseline"], [])
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run = bm.run_benchmark(
+            configs,
+            worlds,
+            Path(tmp),
+            bm.Settings(pairs_per_world=pairs, time_limit=60.0),
+            executor=spec,
+            progress=False,
+        )
+        return time.perf_counter() - t0, len(run.records)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--worlds",
+        default="bathroom:200,bathroom:300,bedroom:200,bedroom:300,kitchen:300,office:300",
+    )
+    ap.add_argument("--pairs", type=int, default=2)
+    ap.add_argument("--noop-tasks", type=int, default=200)
+    args = ap.parse_args(argv)
+    worlds = bm.parse_worlds(args.worlds)
+    specs = [
+        ("1 process", ExecutorSpec(kind="local", workers=1)),
+        ("local pool, 2 workers", ExecutorSpec(kind="local", workers=2)),
+    ]
+    try:
+        import ray
+
+        specs.append(("Ray, local, 2 CPUs", ExecutorSpec(kind="ray", workers=2)))
+    except ImportError:
+        ray = None
+        print("(Ray not installed: pip install 'navstack[ray]')", file=sys.stderr)
+    rows = []
+    base = None
+    for name, spec in specs:
+        wall, runs = _batch(spec, worlds, args.pairs)
+        over = _overhead(spec, args.noop_tasks) if spec.workers > 1 or spec.kind == "ray" else 0.0
+        tps = len(worlds) / wall
+        base = base or tps
+        rows.append((name, wall, runs, tps, tps / base, over))
+    task_s = rows[0][1] / len(worlds)  # one task's time in one process
+    print(f"batch: {len(worlds)} tasks (baseline config, {args.pairs} pairs each, map included)")
+    print(f"{'executor':24s} {'wall s':>8s} {'tasks/s':>8s} {'x 1 process':>12s} {'ms/task':>8s}")
+    for name, wall, _, tps, ratio, over in rows:
+        print(f"{name:24s} {wall:8.1f} {tps:8.3f} {ratio:12.2f} {1000 * over:8.2f}")
+    run_s = rows[0][1] / rows[0][2]
+    print(
+        f"\none task: T = {task_s:.2f} s in one process; one run {run_s:.2f} s (map share included)"
+    )
+    for name, *_, over in rows[1:]:
+        print(f"overhead per task, {name}: {100 * over / run_s:.2f} % of one run")
+    for name, *_, over in rows[1:]:
+        eff = [(task_s / n) / (task_s / n + over) for n in (8, 64, 512)]
+        print(
+            f"predicted efficiency, {name}: "
+            + ", ".join(
+                f"{n} workers {100 * e:.0f} %" for n, e in zip((8, 64, 512), eff, strict=True)
+            )
+            + f" (overhead {100 * over / task_s:.3f} % of a task)"
+        )
+    print(
+        f"median overhead across executors: {1000 * statistics.median(r[5] for r in rows):.2f} ms"
+    )
+    if ray is not None:
+        ray.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
