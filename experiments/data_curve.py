@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from navstack.executor import ExecutorSpec
 from navstack.learning.checkpoint import load_checkpoint
 from navstack.learning.dataset import load_dataset
 from navstack.learning.metrics import average_precision
@@ -49,14 +50,17 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=1)
     ap.add_argument("--approach-free", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--executor", choices=("local", "ray"), default="local")
+    ap.add_argument("--address", help="ray: the cluster to join ('auto': a running one)")
     ap.add_argument("--work", default="out/data_curve")
     ap.add_argument("--results", default=str(ROOT / "experiments" / "results"))
     args = ap.parse_args()
+    executor = ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address)
     work = Path(args.work)
     params = CollectionParams(approach_free=args.approach_free)
     val_dir = work / f"val_{_key(n=args.val_examples, a=args.approach_free)}"
     if not (val_dir / "manifest.json").exists():
-        collect("val", val_dir, args.val_examples, workers=args.workers, overwrite=True,
+        collect("val", val_dir, args.val_examples, executor=executor, overwrite=True,
                 params=params, progress=False)  # fmt: skip
     val = load_dataset(val_dir)
     cases = [(val.maps[n], val.truths[n]) for n in val.names]
@@ -66,7 +70,7 @@ def main() -> None:
         data, model_dir = work / f"train_{key}", work / f"model_{key}"
         t0 = time.perf_counter()
         if not (data / "manifest.json").exists():
-            collect("train", data, args.examples, workers=args.workers, overwrite=True,
+            collect("train", data, args.examples, executor=executor, overwrite=True,
                     worlds=split_worlds("train", k), params=params, progress=False)  # fmt: skip
         if not (model_dir / "model.pkl").exists():
             train_to_directory(

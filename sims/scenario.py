@@ -57,6 +57,7 @@ import numpy as np
 
 from navstack.config import StackConfig, load_config
 from navstack.errors import ConfigError, FieldError, ScenarioError
+from navstack.executor import ExecutorSpec, fan_out
 from navstack.experience import ExperienceStore
 from navstack.fileio import append_line, atomic_write
 from navstack.grid import OccupancyGrid
@@ -799,9 +800,16 @@ def run_scenario(
     resume: bool = False,
     overwrite: bool = False,
     source: str | None = None,
+    executor: ExecutorSpec | None = None,
 ) -> ScenarioResult:
     """All runs of a scenario; writes runs.jsonl, summary.json, timings.json, memory.npz,
     experience.jsonl, progress.json and PNGs to ``out``, each run's as soon as it is done.
+
+    A set whose runs share no memory (``memory.across_runs: false``) runs on ``executor``
+    (:mod:`navstack.executor`) when it has more than one worker: the pairs are drawn here in
+    run order, the runs fan out, and each is committed in run order as soon as every run
+    before it is, so the files are the ones a single process writes. A set with memory runs
+    its runs one after another here (each starts from the one before).
 
     ``out`` must be new or empty of run outputs, unless ``resume`` (continue the set that
     progress.json describes: the same files result as from an uninterrupted set) or
@@ -865,6 +873,28 @@ def run_scenario(
             memory_source = f"memory after run {first - 1}"
         _write_derived(out, state, records, memory)  # a kill may have come before them
     store = out / EXPERIENCE_FILE if out is not None else None
+    if (
+        executor is not None
+        and not spec.memory.across_runs
+        and (executor.kind == "ray" or executor.workers > 1)
+        and runs - first > 1
+    ):
+        shared = _SetContext(
+            world=world,
+            occupancy=occupancy,
+            config=config,
+            robot=robot,
+            time_limit=spec.time_limit,
+            control_rate=spec.control_rate,
+            memory=memory,
+            memory_source=memory_source,
+            animate=animate,
+        )
+        _run_fanned(
+            spec, shared, sampler_rng, seed, first, runs, records, store, out, state, executor,
+            progress,
+        )  # fmt: skip
+        return ScenarioResult(records=records, summary=summarize(records))
     bar = tqdm(
         range(first, runs),
         desc=spec.name,
@@ -914,6 +944,97 @@ def run_scenario(
             )
     summary = summarize(records)
     return ScenarioResult(records=records, summary=summary)
+
+
+@dataclass(frozen=True)
+class _SetContext:
+    """What every run of a set without memory shares (sent to each worker once)."""
+
+    world: World
+    occupancy: OccupancyGrid
+    config: StackConfig
+    robot: RobotSpec
+    time_limit: float
+    control_rate: float
+    memory: Memory | None
+    memory_source: str
+    animate: bool
+
+
+def _fanned_run(ctx: _SetContext, job: tuple[int, int, tuple, tuple]) -> tuple[RunRecord, list]:
+    """One run of a set without memory, on a worker: its record and its experience."""
+    i, s, start, goal = job
+    experience = ExperienceStore(None)
+    rec, nav = run_once(
+        world=ctx.world,
+        occupancy=ctx.occupancy,
+        config=ctx.config,
+        robot=ctx.robot,
+        start=start,
+        goal=goal,
+        seed=s,
+        run=i,
+        time_limit=ctx.time_limit,
+        control_rate=ctx.control_rate,
+        memory=ctx.memory,
+        memory_source=ctx.memory_source,
+        experience=experience,
+        record_frames=ctx.animate,
+    )
+    nav.close()
+    return rec, list(experience.examples)
+
+
+def _run_fanned(
+    spec, ctx, sampler_rng, seed, first, runs, records, store, out, state, executor, progress
+) -> None:
+    """The runs ``first..runs-1`` of a set without memory on ``executor``, committed in order."""
+    from tqdm import tqdm
+
+    drawn = []  # (run, seed, start, goal, problem, sampler state after the draw)
+    for i in range(first, runs):
+        s = run_seed(seed, i)
+        if spec.start is not None:
+            start, goal, problem = tuple(spec.start), tuple(spec.goal), None
+        else:
+            start, goal = sample_start_goal(ctx.world, ctx.robot, sampler_rng, spec.sampler)
+            problem = endpoint_problem(ctx.occupancy, ctx.world, ctx.robot, ctx.config, start, goal)
+        drawn.append((i, s, tuple(start), tuple(goal), problem, sampler_rng.bit_generator.state))
+    jobs = [(i, s, start, goal) for i, s, start, goal, problem, _ in drawn if problem is None]
+    finished: dict[int, tuple[RunRecord, list]] = {}
+    for i, s, start, goal, problem, _ in drawn:
+        if problem is not None:
+            finished[i] = (_rejected(i, s, start, goal, problem[0]), [])
+    bar = tqdm(total=runs, initial=first, desc=spec.name, unit="run", disable=not progress)
+    nxt = 0
+    experience = ExperienceStore(store, load=False) if store is not None else None
+
+    def commit_ready() -> int:
+        k = nxt
+        while k < len(drawn) and drawn[k][0] in finished:
+            i = drawn[k][0]
+            rec, examples = finished.pop(i)
+            for ex in examples:
+                if experience is not None:
+                    experience.add(ex)
+            records.append(rec)
+            if out is not None:
+                sampler_rng.bit_generator.state = drawn[k][5]
+                _commit(
+                    out, state, records, ctx.world, ctx.occupancy, ctx.robot, ctx.animate,
+                    ctx.memory, spec, sampler_rng,
+                )  # fmt: skip
+            bar.update(1)
+            k += 1
+        return k
+
+    try:
+        nxt = commit_ready()
+        for k, result in fan_out(_fanned_run, jobs, spec=executor, shared=ctx):
+            finished[jobs[k][0]] = result
+            nxt = commit_ready()
+    finally:
+        bar.close()
 
 
 def _commit(out, state, records, world, occupancy, robot, animate, memory, spec, sampler_rng):
