@@ -8,7 +8,7 @@ measures the per-task overhead of each executor with tasks that do nothing (sche
 pickling, the result's trip back), and from the task time T and the overhead o that the
 driver pays for every task in turn predicts the efficiency at N workers as
 ``(T / N) / (T / N + o)``, stated as a prediction, not a measurement: it ignores the
-cluster's network and the workers' start-up (paid once per batch).
+cluster's network and the start-up paid once per batch (printed beside it).
 
     python benchmarks/bench_executor.py [--worlds bathroom:200,bedroom:200,...] [--pairs 2]
 """
@@ -16,7 +16,9 @@ cluster's network and the workers' start-up (paid once per batch).
 from __future__ import annotations
 
 import argparse
-import statistics
+import os
+import platform
+import shlex
 import sys
 import tempfile
 import time
@@ -30,12 +32,21 @@ def _noop(shared, item):
     return item
 
 
-def _overhead(spec: ExecutorSpec, n: int) -> float:
-    """Seconds per task of tasks that do nothing, after a warm-up batch (workers started)."""
-    list(fan_out(_noop, range(spec.workers * 2 or 4), spec=spec))
-    t0 = time.perf_counter()
-    list(fan_out(_noop, range(n), spec=spec))
-    return (time.perf_counter() - t0) / n
+def _overhead(spec: ExecutorSpec, n: int) -> tuple[float, float]:
+    """(seconds per task, seconds per batch) of tasks that do nothing: the slope and the
+    intercept of a batch's wall time between ``n // 10`` and ``n`` tasks (a local pool starts
+    its processes once per batch, Ray its workers once per cluster)."""
+
+    def wall(k: int) -> float:
+        t0 = time.perf_counter()
+        list(fan_out(_noop, range(k), spec=spec))
+        return time.perf_counter() - t0
+
+    small = max(n // 10, 2)
+    wall(small)  # warm-up: imports, a Ray cluster's workers
+    t_small, t_big = wall(small), wall(n)
+    per_task = max((t_big - t_small) / (n - small), 0.0)
+    return per_task, max(t_small - small * per_task, 0.0)
 
 
 def _batch(spec: ExecutorSpec, worlds, pairs: int) -> tuple[float, int]:
@@ -61,7 +72,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--pairs", type=int, default=2)
     ap.add_argument("--noop-tasks", type=int, default=200)
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).resolve().parent / "executor_scaling.md",
+        help="also write the table here (default benchmarks/executor_scaling.md)",
+    )
     args = ap.parse_args(argv)
+    lines: list[str] = []
+
+    def say(text: str = "") -> None:
+        print(text)
+        lines.append(text)
+
     worlds = bm.parse_worlds(args.worlds)
     specs = [
         ("1 process", ExecutorSpec(kind="local", workers=1)),
@@ -78,32 +101,42 @@ def main(argv: list[str] | None = None) -> int:
     base = None
     for name, spec in specs:
         wall, runs = _batch(spec, worlds, args.pairs)
-        over = _overhead(spec, args.noop_tasks) if spec.workers > 1 or spec.kind == "ray" else 0.0
+        parallel = spec.workers > 1 or spec.kind == "ray"
+        over, start = _overhead(spec, args.noop_tasks) if parallel else (0.0, 0.0)
         tps = len(worlds) / wall
         base = base or tps
-        rows.append((name, wall, runs, tps, tps / base, over))
+        rows.append((name, wall, runs, tps, tps / base, over, start))
     task_s = rows[0][1] / len(worlds)  # one task's time in one process
-    print(f"batch: {len(worlds)} tasks (baseline config, {args.pairs} pairs each, map included)")
-    print(f"{'executor':24s} {'wall s':>8s} {'tasks/s':>8s} {'x 1 process':>12s} {'ms/task':>8s}")
-    for name, wall, _, tps, ratio, over in rows:
-        print(f"{name:24s} {wall:8.1f} {tps:8.3f} {ratio:12.2f} {1000 * over:8.2f}")
+    say(f"batch: {len(worlds)} tasks (baseline config, {args.pairs} pairs each, map included)")
+    say(
+        f"{'executor':24s} {'wall s':>8s} {'tasks/s':>8s} {'x 1 process':>12s} "
+        f"{'ms/task':>8s} {'s/batch':>8s}"
+    )
+    for name, wall, _, tps, ratio, over, start in rows:
+        say(f"{name:24s} {wall:8.1f} {tps:8.3f} {ratio:12.2f} {1000 * over:8.2f} {start:8.2f}")
     run_s = rows[0][1] / rows[0][2]
-    print(
+    say(
         f"\none task: T = {task_s:.2f} s in one process; one run {run_s:.2f} s (map share included)"
     )
-    for name, *_, over in rows[1:]:
-        print(f"overhead per task, {name}: {100 * over / run_s:.2f} % of one run")
-    for name, *_, over in rows[1:]:
+    for name, *_, over, _start in rows[1:]:
+        say(f"overhead per task, {name}: {100 * over / run_s:.2f} % of one run")
+    for name, *_, over, _start in rows[1:]:
         eff = [(task_s / n) / (task_s / n + over) for n in (8, 64, 512)]
-        print(
+        say(
             f"predicted efficiency, {name}: "
             + ", ".join(
                 f"{n} workers {100 * e:.0f} %" for n, e in zip((8, 64, 512), eff, strict=True)
             )
             + f" (overhead {100 * over / task_s:.3f} % of a task)"
         )
-    print(
-        f"median overhead across executors: {1000 * statistics.median(r[5] for r in rows):.2f} ms"
+    cpu = platform.processor() or platform.machine()
+    args.out.write_text(
+        "# Executor scaling\n\n`"
+        + shlex.join(["python", "benchmarks/bench_executor.py", *(argv or sys.argv[1:])])
+        + "`\n\n"
+        f"Machine: {os.cpu_count()} CPUs ({cpu}); measured in one run.\n\n```\n"
+        + "\n".join(lines)
+        + "\n```\n"
     )
     if ray is not None:
         ray.shutdown()

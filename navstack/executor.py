@@ -137,8 +137,7 @@ def _pool(fn, items: list, spec: ExecutorSpec, shared: Any) -> Iterator[tuple[in
         for i in sorted(broken):
             if attempts[i] > spec.retries:
                 raise ExecutorError(
-                    f"task {i}: a worker process died while it ran, {attempts[i]} times; "
-                    "giving up"
+                    f"task {i}: a worker process died while it ran, {attempts[i]} times; giving up"
                 )
         todo = sorted(broken)
 

@@ -239,8 +239,10 @@ class LearnedLayer(CostLayer):
         self._trinary: np.ndarray | None = None
         self._proven: np.ndarray | None = None
         self._confirmed: np.ndarray | None = None
-        #: Set by :meth:`relax`: the cells it softened (a bump since confirms them again).
-        self._soft: np.ndarray | None = None
+        #: Set by :meth:`relax`: no prediction is LETHAL from then on (a fine-tuned network's
+        #: new ones neither), except the cells a bump has confirmed since (``_found``).
+        self._relaxed = False
+        self._found: np.ndarray | None = None
         #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
         #: (rows, cols) float32 scores the costs come from: calibrated, fused with the map.
@@ -295,8 +297,8 @@ class LearnedLayer(CostLayer):
             if not hit.any():
                 return
             self._confirmed[sl] |= hit
-            if self._soft is not None:
-                self._soft[sl] &= ~hit  # found again: as strict as before the relaxing
+            if self._relaxed:
+                self._found[sl] |= hit  # found again: as strict as before the relaxing
             self._refresh(win)
 
     def on_pose(self, pose: Pose, velocity: tuple[float, float], time: float) -> None:
@@ -320,17 +322,29 @@ class LearnedLayer(CostLayer):
             self._refresh(win)
 
     def relax(self) -> bool:
-        """No path: the predictions above the threshold and the confirmed cells cost the most
-        a cell can short of an obstacle from now on, so the planner crosses them when nothing
-        else leads to the goal; a bump there confirms what it meets again. The map's occupied
-        cells stay LETHAL. Once per layer (a fresh navigator starts strict again)."""
-        if self._soft is not None or self.scores is None or self._grid is None:
+        """No path: from now on no prediction is LETHAL (the network's, a fine-tuned one's,
+        a confirmed one's): they cost the most a cell can short of an obstacle, so the planner
+        crosses them when nothing else leads to the goal; what a bump meets since is confirmed
+        and LETHAL again, until the planner finds no way once more and this softens it too
+        (the bumper layer's marks and the collision limit stay). The map's occupied cells stay
+        LETHAL. For the rest of this layer's life (not memory: a fresh navigator starts
+        strict). True when some cost changed."""
+        if self.scores is None or self._grid is None:
             return False
+        if self._relaxed:  # no path again: what the bumps since confirmed is softened too
+            if not self._found.any():
+                return False
+            with self._lock:
+                self._found[...] = False
+                self._refresh(None)
+            return True
         with self._lock:
-            self._soft = (np.nan_to_num(self.scores, nan=0.0) > self.params.threshold) & (
+            self._relaxed = True
+            self._found = np.zeros(self._trinary.shape, dtype=bool)
+            lethal = (np.nan_to_num(self.scores, nan=0.0) > self.params.threshold) & (
                 self._trinary != OCCUPIED
             )
-            if not self._soft.any():
+            if not lethal.any():
                 return False
             self._refresh(None)
         return True
@@ -338,7 +352,7 @@ class LearnedLayer(CostLayer):
     @property
     def relaxed(self) -> bool:
         """Whether :meth:`relax` has softened the predictions."""
-        return self._soft is not None
+        return self._relaxed
 
     def speed_limit(self, pose: Pose) -> float | None:
         """``speed_limit`` while an unproven prediction (not a cell the map shows occupied)
@@ -563,8 +577,9 @@ class LearnedLayer(CostLayer):
         if self.scores is None or self.scores.shape != info.shape:
             self.scores = np.full(info.shape, np.nan, dtype=np.float32)
         self.scores[sl] = scores
-        if self._soft is not None:  # relaxed: crossed when nothing else leads to the goal
-            soft = self._soft[sl] & (self._trinary[sl] != OCCUPIED)
+        if self._relaxed:  # crossed when nothing else leads to the goal
+            soft = (np.nan_to_num(scores, nan=0.0) > p.threshold) & ~self._found[sl]
+            soft &= self._trinary[sl] != OCCUPIED
             scores = scores.copy()
             scores[soft] = p.threshold
             hard = soft if hard is None else hard | soft

@@ -489,6 +489,10 @@ def test_a_bump_after_relaxing_confirms_what_it_met_again():
     lc.update()
     assert layer.costs[20, 28] == LETHAL_OBSTACLE  # found again: lethal
     assert layer.costs[20, 17] == INSCRIBED_INFLATED_OBSTACLE - 1  # the first stays soft
+    assert layer.relax()  # no path once more: softened too
+    lc.update()
+    assert layer.costs[20, 28] == INSCRIBED_INFLATED_OBSTACLE - 1
+    assert not layer.relax()  # nothing left to soften
 
 
 def test_scores_to_costs_hard_cells_cost_the_most_short_of_an_obstacle_without_grading():
@@ -498,3 +502,14 @@ def test_scores_to_costs_hard_cells_cost_the_most_short_of_an_obstacle_without_g
     costs = scores_to_costs(scores, 0.5, radius_cells=1.0, hard=hard)
     assert costs[3, 3] == costs[3, 4] == INSCRIBED_INFLATED_OBSTACLE - 1
     assert costs[4, 4] == FREE_SPACE and costs[0, 0] == FREE_SPACE
+
+
+def test_after_relaxing_a_new_networks_predictions_are_not_lethal_either():
+    grid = room()
+    lc, layer = _in_costmap(centre_model(0.3, 0.9), threshold=0.5, graded=True)
+    free = grid.trinary() == 0.0
+    assert not layer.relax() and layer.relaxed  # nothing to soften yet, but relaxed
+    layer.set_model(centre_model(0.8, 0.9))  # an online fine-tune that predicts everywhere
+    lc.update()
+    assert (layer.costs[free] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert (layer.costs[grid.trinary() == 1.0] == LETHAL_OBSTACLE).all()
