@@ -9,8 +9,6 @@ import os
 from navstack.argtypes import bounded_float, seed_int
 from navstack.executor import ExecutorSpec
 from navstack.learning.dataset import MANIFEST
-from sims.collection import collect
-from sims.driving import CollectionParams
 from sims.worlds import SPLIT_COUNTS, split_worlds
 
 
@@ -97,6 +95,9 @@ def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_collect(args: argparse.Namespace) -> int:
     """``navstack collect``: collect, then print a one-line summary."""
+    from sims.collection import collect  # the simulator only once a command runs
+    from sims.driving import CollectionParams
+
     params = CollectionParams(
         resolution=args.resolution,
         time_cap=args.time_cap,

@@ -31,7 +31,9 @@ def test_worlds_per_category_collects_the_first_k_seeds_of_every_category(monkey
         calls.append((split, kwargs["worlds"]))
         raise Stop
 
-    monkeypatch.setattr(collect_cli, "collect", fake_collect)
+    import sims.collection
+
+    monkeypatch.setattr(sims.collection, "collect", fake_collect)
     parser = argparse.ArgumentParser(prog="navstack collect")
     add_collect_arguments(parser)
     for argv, worlds in (
@@ -43,3 +45,18 @@ def test_worlds_per_category_collects_the_first_k_seeds_of_every_category(monkey
             collect_cli.run_collect(parser.parse_args(argv))
         assert calls[-1][1] == worlds
     assert len(calls[1][1]) == 60
+
+
+def test_building_the_command_line_loads_no_simulator() -> None:
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, contextlib, io\n"
+        "from navstack import cli\n"
+        "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):\n"
+        "    cli.main(['collect', '--help'])\n"
+        "print(sorted(m for m in ('torch', 'pymunk', 'sims.physics') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
