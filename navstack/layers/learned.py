@@ -242,7 +242,7 @@ class LearnedLayer(CostLayer):
         #: Set by :meth:`relax`: no prediction is LETHAL from then on (a fine-tuned network's
         #: new ones neither), except the cells a bump has confirmed since (``_found``).
         self._relaxed = False
-        self._found: np.ndarray | None = None
+        self._found: np.ndarray | None = None  # sized with the grid, like _confirmed
         #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
         #: (rows, cols) float32 scores the costs come from: calibrated, fused with the map.
@@ -340,7 +340,6 @@ class LearnedLayer(CostLayer):
             return True
         with self._lock:
             self._relaxed = True
-            self._found = np.zeros(self._trinary.shape, dtype=bool)
             lethal = (np.nan_to_num(self.scores, nan=0.0) > self.params.threshold) & (
                 self._trinary != OCCUPIED
             )
@@ -472,6 +471,7 @@ class LearnedLayer(CostLayer):
         self._trinary = None  # a new grid: the next map is segmented whole
         self._proven = np.zeros(info.shape, dtype=bool)
         self._confirmed = np.zeros(info.shape, dtype=bool)
+        self._found = np.zeros(info.shape, dtype=bool)
 
     def on_map(self, grid: OccupancyGrid) -> None:
         if self._proven is None or self._proven.shape != grid.info.shape:

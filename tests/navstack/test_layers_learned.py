@@ -513,3 +513,13 @@ def test_after_relaxing_a_new_networks_predictions_are_not_lethal_either():
     lc.update()
     assert (layer.costs[free] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
     assert (layer.costs[grid.trinary() == 1.0] == LETHAL_OBSTACLE).all()
+
+
+def test_a_relaxed_layer_takes_a_map_on_a_new_grid():
+    _, layer = _in_costmap(centre_model(0.8, 0.9), threshold=0.5)
+    assert layer.relax()
+    bigger = room(rows=40, cols=44)
+    layer.on_map(bigger)  # its memory grids follow the new grid; it stays relaxed
+    free = bigger.trinary() == 0.0
+    assert layer.relaxed and layer.costs.shape == bigger.info.shape
+    assert (layer.costs[free] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
