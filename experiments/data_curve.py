@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navstack.executor import ExecutorSpec
+from navstack.executor import add_executor_arguments, executor_from_args
 from navstack.learning.checkpoint import load_checkpoint
 from navstack.learning.dataset import load_dataset
 from navstack.learning.metrics import average_precision
@@ -49,13 +49,16 @@ def main() -> None:
     ap.add_argument("--val-examples", type=int, default=20_000)
     ap.add_argument("--epochs", type=int, default=1)
     ap.add_argument("--approach-free", type=int, default=2)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--executor", choices=("local", "ray"), default="local")
-    ap.add_argument("--address", help="ray: the cluster to join ('auto': a running one)")
+    add_executor_arguments(
+        ap,
+        workers=2,
+        workers_help="collection: local processes (default 2); ray: jobs in flight (0 = all)",
+        executor_help="where collection runs: a local process pool (default) or Ray",
+    )
     ap.add_argument("--work", default="out/data_curve")
     ap.add_argument("--results", default=str(ROOT / "experiments" / "results"))
     args = ap.parse_args()
-    executor = ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address)
+    executor = executor_from_args(args)
     work = Path(args.work)
     params = CollectionParams(approach_free=args.approach_free)
     val_dir = work / f"val_{_key(n=args.val_examples, a=args.approach_free)}"

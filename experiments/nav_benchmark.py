@@ -28,18 +28,11 @@ import sys
 import time
 from pathlib import Path
 
+from navstack.argtypes import positive_int
+from navstack.executor import add_executor_arguments
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_RESULTS = ROOT / "experiments" / "results"
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -55,7 +48,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--worlds",
         help="these worlds instead of the splits': CATEGORY:SEED or CATEGORY_SEED, comma-separated",
     )
-    p.add_argument("--pairs-per-world", type=_positive_int, default=15, help="default 15")
+    p.add_argument("--pairs-per-world", type=positive_int, default=15, help="default 15")
     p.add_argument("--seed", type=int, default=0, help="pair sampler seed (default 0)")
     p.add_argument("--min-distance", type=float, default=3.0, help="start-goal metres (3.0)")
     p.add_argument("--time-limit", type=float, default=120.0, help="seconds per run (120)")
@@ -70,21 +63,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         metavar="NAME=PATH",
         help="add a stack config file as configuration NAME (on the exploration map); repeatable",
     )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=2,
-        help="local: processes (default 2, 1 = this process); ray: tasks in flight (0 = all)",
-    )
-    p.add_argument(
-        "--executor",
-        choices=("local", "ray"),
-        default="local",
-        help="where tasks run: a local process pool (default) or Ray (navstack[ray])",
-    )
-    p.add_argument(
-        "--address",
-        help="ray: the cluster to join ('auto' = a running one; default: start a local one)",
+    add_executor_arguments(
+        p,
+        workers=2,
+        workers_help="local: processes (default 2, 1 = this process); ray: tasks in flight "
+        "(0 = all)",
+        executor_help="where tasks run: a local process pool (default) or Ray (navstack[ray])",
     )
     p.add_argument(
         "--stem",
@@ -131,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace, argv: list[str]) -> int:
-    from navstack.executor import ExecutorSpec
+    from navstack.executor import executor_from_args
     from sims import benchmark as bm
 
     splits = bm.split_list(args.split)
@@ -156,7 +140,7 @@ def _run(args: argparse.Namespace, argv: list[str]) -> int:
         worlds,
         out,
         settings,
-        executor=ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address),
+        executor=executor_from_args(args),
         overwrite=args.overwrite,
         progress=not args.quiet,
     )

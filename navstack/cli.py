@@ -13,6 +13,7 @@ from pathlib import Path
 
 from navstack.argtypes import bounded_float, orientations, positive_int, seed_int
 from navstack.errors import NavstackError
+from navstack.executor import add_executor_arguments
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -69,7 +70,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from navstack.config import load_config
-    from navstack.executor import ExecutorSpec
+    from navstack.executor import executor_from_args
     from sims.scenario import format_table, load_scenario, run_scenario
 
     spec, base = load_scenario(args.scenario)
@@ -90,7 +91,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         resume=args.resume,
         overwrite=args.overwrite,
         source=str(args.scenario),
-        executor=ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address),
+        executor=executor_from_args(args),
     )
     print(format_table(result.records, result.summary))
     memory = ", memory.npz" if spec.memory.across_runs else ""
@@ -110,22 +111,12 @@ def _add_run(sub) -> None:
     p.add_argument("--config", help="stack config YAML (default: the scenario's 'config')")
     p.add_argument("--runs", type=positive_int, help="number of runs (default: the scenario's)")
     p.add_argument("--seed", type=seed_int, help="scenario seed (default: the scenario's)")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=1,
-        help="runs at once when they share no memory (memory.across_runs: false); local: "
+    add_executor_arguments(
+        p,
+        workers=1,
+        workers_help="runs at once when they share no memory (memory.across_runs: false); local: "
         "processes (default 1), ray: runs in flight (0 = as many as the cluster takes)",
-    )
-    p.add_argument(
-        "--executor",
-        choices=("local", "ray"),
-        default="local",
-        help="where such runs go: a local process pool (default) or Ray (navstack[ray])",
-    )
-    p.add_argument(
-        "--address",
-        help="ray: the cluster to join ('auto' = a running one; default: start a local one)",
+        executor_help="where such runs go: a local process pool (default) or Ray (navstack[ray])",
     )
     p.add_argument("--out", help="output directory (default: out/<scenario name>)")
     p.add_argument(

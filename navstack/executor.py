@@ -25,6 +25,7 @@ from the caller's seed tree.
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -64,6 +65,24 @@ class ExecutorSpec:
             raise ConfigError("--address is for --executor ray only")
         if isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0:
             raise ConfigError(f"retries must be an integer >= 0, got {self.retries!r}")
+
+
+def add_executor_arguments(
+    parser: argparse.ArgumentParser, *, workers: int, workers_help: str, executor_help: str
+) -> None:
+    """``--workers``, ``--executor`` and ``--address``, the same on every command that fans
+    out; :func:`executor_from_args` reads them back."""
+    parser.add_argument("--workers", type=int, default=workers, help=workers_help)
+    parser.add_argument("--executor", choices=KINDS, default="local", help=executor_help)
+    parser.add_argument(
+        "--address",
+        help="ray: the cluster to join ('auto' = a running one; default: start a local one)",
+    )
+
+
+def executor_from_args(args: argparse.Namespace) -> ExecutorSpec:
+    """The :class:`ExecutorSpec` of :func:`add_executor_arguments`' options."""
+    return ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address)
 
 
 def fan_out(
@@ -201,4 +220,11 @@ def _ray(fn, items: list, spec: ExecutorSpec, shared: Any) -> Iterator[tuple[int
             ray.cancel(ref, force=True)
 
 
-__all__ = ["KINDS", "ExecutorError", "ExecutorSpec", "fan_out"]
+__all__ = [
+    "KINDS",
+    "ExecutorError",
+    "ExecutorSpec",
+    "add_executor_arguments",
+    "executor_from_args",
+    "fan_out",
+]

@@ -7,7 +7,7 @@ import json
 import os
 
 from navstack.argtypes import bounded_float, seed_int
-from navstack.executor import ExecutorSpec
+from navstack.executor import add_executor_arguments, executor_from_args
 from navstack.learning.dataset import MANIFEST
 from sims.worlds import SPLIT_COUNTS, split_worlds
 
@@ -33,23 +33,13 @@ def add_collect_arguments(parser: argparse.ArgumentParser) -> None:
         default=200_000,
         help="total examples, shared evenly by the split's worlds (default 200000)",
     )
-    parser.add_argument(
-        "--workers",
-        type=int,
-        default=max(os.cpu_count() or 1, 1),
-        help="local: worker processes (default: all cores); ray: jobs in flight (0 = as many "
-        "as the cluster takes); results do not depend on it",
-    )
-    parser.add_argument(
-        "--executor",
-        choices=("local", "ray"),
-        default="local",
-        help="where the per-world jobs run: a local process pool (default) or Ray "
+    add_executor_arguments(
+        parser,
+        workers=max(os.cpu_count() or 1, 1),
+        workers_help="local: worker processes (default: all cores); ray: jobs in flight "
+        "(0 = as many as the cluster takes); results do not depend on it",
+        executor_help="where the per-world jobs run: a local process pool (default) or Ray "
         "(navstack[ray]; --out must be a path every worker writes to)",
-    )
-    parser.add_argument(
-        "--address",
-        help="ray: the cluster to join ('auto' = a running one; default: start a local one)",
     )
     parser.add_argument("--seed", type=seed_int, default=0, help="collection seed (default 0)")
     parser.add_argument(
@@ -108,7 +98,7 @@ def run_collect(args: argparse.Namespace) -> int:
         args.split,
         args.out,
         args.examples,
-        executor=ExecutorSpec(kind=args.executor, workers=args.workers, address=args.address),
+        executor=executor_from_args(args),
         seed=args.seed,
         overwrite=args.overwrite,
         resume=args.resume,

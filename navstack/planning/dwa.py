@@ -295,8 +295,8 @@ class DwaController:
                 DwaResult(0.0, 0.0, False, "no_valid_trajectory", local_goal=local_goal)
             )
 
-        near = dense[(arc >= s0) & (arc <= s0 + p.lookahead_distance)]
-        if p.follow_forced_crossings and len(near):
+        if p.follow_forced_crossings:
+            near = dense[(arc >= s0) & (arc <= s0 + p.lookahead_distance)]
             pc = sample_grid(costs, info, near[None, :, :], LETHAL_OBSTACLE)[0]
             if np.any(pc == MAX_NON_OBSTACLE):
                 max_cost = np.maximum(max_cost - 1.0, 0.0)
