@@ -9,7 +9,12 @@ The robot is a dynamic circle pulled by a kinematic *control body* through a piv
 gear joint with bounded force and torque (the pymunk/Chipmunk "tank" idiom). Commands move the
 control body only; the joints drag the robot after it, so a contact, whose force is unbounded,
 stops the robot instead of the robot pushing through furniture. A ``begin`` collision callback
-reports each new contact once as a ``BumpEvent`` with the impact point on the robot's shell.
+reports each new contact once as a ``BumpEvent`` with the impact point on the robot's shell,
+in the direction of the touched shape's nearest point. One contact is one bump: touching a
+second part of an object the robot already touches (a counter's two boxes at their joint, two
+walls in a corner) is the same contact, and so is a contact that closes again within
+``MERGE_TIME`` seconds of the robot letting go, within ``MERGE_DISTANCE`` metres of the last
+bump (the solver's chatter).
 """
 
 from __future__ import annotations
@@ -31,6 +36,10 @@ ROBOT_COLLIDABLE = 0b0001
 LASER_VISIBLE = 0b0010
 ROBOT = 0b0100
 QUERY = 0b1000
+
+#: A contact this soon after the robot let go, this close to the last bump, is that contact.
+MERGE_TIME = 0.5
+MERGE_DISTANCE = 0.05
 
 #: Filter for ray casts that see only laser-visible shapes (never the robot).
 LASER_QUERY_FILTER = pymunk.ShapeFilter(categories=QUERY, mask=LASER_VISIBLE)
@@ -95,7 +104,12 @@ class Simulator:
         visible: list[Part] = []
         shapes: list[pymunk.Shape] = []
         laser_h = robot.laser.height
-        for part in world.parts():
+        #: The object each shape belongs to: every wall is one ("walls"), every item one.
+        self._group_of: dict[pymunk.Shape, str] = {}
+        groups = [("walls", part) for part in world.walls] + [
+            (f"item{i}", part) for i, item in enumerate(world.items) for part in item.parts
+        ]
+        for group, part in groups:
             is_col = part.robot_collidable(robot.body_z_min, robot.body_z_max)
             is_vis = part.laser_visible(laser_h)
             if not (is_col or is_vis):
@@ -112,6 +126,7 @@ class Simulator:
             shape.elasticity = 0.0
             shapes.append(shape)
             self._part_of[shape] = part
+            self._group_of[shape] = group
             if is_col:
                 collidable.append(part)
             if is_vis:
@@ -123,6 +138,8 @@ class Simulator:
 
         self._touching: set[pymunk.Shape] = set()
         self._new_events: list[BumpEvent] = []
+        self._last_bump: BumpEvent | None = None
+        self._released_at = -math.inf  # when the robot last stopped touching anything
         space.on_collision(_ROBOT_TYPE, _OBSTACLE_TYPE, begin=self._on_begin, separate=self._on_sep)
 
         self._body: pymunk.Body | None = None
@@ -170,6 +187,8 @@ class Simulator:
             self.space.remove(*self._parts_robot)  # fires separate() for live contacts
         self._touching.clear()
         self._new_events.clear()
+        self._last_bump = None
+        self._released_at = -math.inf
         self._build_robot(float(x), float(y), float(theta))
 
     # -- state --------------------------------------------------------------------------------
@@ -259,9 +278,43 @@ class Simulator:
         other = arbiter.shapes[1]
         if other in self._touching:
             return
+        group = self._group_of[other]
+        same_object = any(self._group_of[s] == group for s in self._touching)
         self._touching.add(other)
+        if same_object:
+            return
         body = self._body
         cx, cy = body.position
+        nx, ny = self._direction_to(other, arbiter)
+        r = self.robot.radius
+        point = (float(cx + r * nx), float(cy + r * ny))
+        last = self._last_bump
+        if (
+            last is not None
+            and self._step_time - self._released_at <= MERGE_TIME
+            and math.hypot(point[0] - last.point[0], point[1] - last.point[1]) <= MERGE_DISTANCE
+        ):
+            return
+        event = BumpEvent(
+            time=self._step_time,
+            point=point,
+            direction=(float(nx), float(ny)),
+            pose=self.pose,
+            part=self._part_of[other].name,
+        )
+        self._new_events.append(event)
+        self._last_bump = event
+
+    def _direction_to(self, other: pymunk.Shape, arbiter: pymunk.Arbiter) -> tuple[float, float]:
+        """Unit vector from the robot's centre towards the nearest point of ``other``; the
+        contact normal when the centre is inside it, the heading when that is degenerate."""
+        body = self._body
+        cx, cy = body.position
+        info = other.point_query((cx, cy))
+        dx, dy = info.point.x - cx, info.point.y - cy
+        norm = math.hypot(dx, dy)
+        if info.distance > 0.0 and norm > 1e-9:
+            return dx / norm, dy / norm
         nx, ny = arbiter.normal  # from the robot (shape a) towards the obstacle (shape b)
         pts = arbiter.contact_point_set.points
         if pts:
@@ -270,19 +323,11 @@ class Simulator:
             if (px - cx) * nx + (py - cy) * ny < 0.0:
                 nx, ny = -nx, -ny
         norm = math.hypot(nx, ny)
-        if norm == 0.0:  # degenerate (centre inside the obstacle): fall back to the heading
-            nx, ny, norm = math.cos(body.angle), math.sin(body.angle), 1.0
-        nx, ny = nx / norm, ny / norm
-        r = self.robot.radius
-        self._new_events.append(
-            BumpEvent(
-                time=self._step_time,
-                point=(float(cx + r * nx), float(cy + r * ny)),
-                direction=(float(nx), float(ny)),
-                pose=self.pose,
-                part=self._part_of[other].name,
-            )
-        )
+        if norm == 0.0:
+            return math.cos(body.angle), math.sin(body.angle)
+        return nx / norm, ny / norm
 
     def _on_sep(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self._touching.discard(arbiter.shapes[1])
+        if not self._touching:
+            self._released_at = self._step_time

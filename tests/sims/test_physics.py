@@ -231,3 +231,41 @@ def test_teleporting_into_an_obstacle_reports_a_bump_on_the_next_step(
 def test_invalid_dt_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="dt"):
         Simulator(world=_world([]), dt=0.0)
+
+
+def _counter_room() -> Simulator:
+    """A counter of two 0.6 m boxes side by side at x = 4, their joint at y = 2."""
+    halves = [
+        box("counter/a", 0, -0.3, 0.6, 0.6, 0.0, 0.9),
+        box("counter/b", 0, 0.3, 0.6, 0.6, 0.0, 0.9),
+    ]
+    return Simulator(world=_world([place("counter", (4.0, 2.0, 0.0), halves)]))
+
+
+def test_two_parts_of_one_object_met_at_once_are_one_bump_facing_the_object() -> None:
+    sim = _counter_room()
+    sim.set_pose(2.0, 2.0, 0.0)  # straight at the joint of the two boxes
+    events = _drive(sim, 0.5, 0.0, 4.0)
+    assert len(events) == 1 and sim.touching == ["counter/a", "counter/b"]
+    assert events[0].direction == pytest.approx((1.0, 0.0), abs=1e-6)
+    assert events[0].point[0] == pytest.approx(3.7, abs=0.01)
+
+
+def test_a_corner_of_two_walls_is_one_bump(empty_room: Simulator) -> None:
+    empty_room.set_pose(W - 0.6, H - 0.6, math.pi / 4)
+    events = _drive(empty_room, 0.5, 0.0, 3.0)
+    assert len(events) == 1 and empty_room.touching == ["wall_e", "wall_n"]
+
+
+def test_a_contact_that_breaks_and_closes_at_once_is_one_bump_a_second_approach_is_two(
+    empty_room: Simulator,
+) -> None:
+    empty_room.set_pose(W - 1.0, 2.0, 0.0)
+    events = _drive(empty_room, 0.5, 0.0, 2.5)
+    events += empty_room.step(-0.2, 0.0, 0.1)
+    assert not empty_room.in_contact  # it did let go
+    events += _drive(empty_room, 0.2, 0.0, 0.3)
+    assert empty_room.in_contact and len(events) == 1  # within MERGE_TIME, at the same point
+    events += _drive(empty_room, -0.3, 0.0, 1.5)
+    events += _drive(empty_room, 0.5, 0.0, 2.0)
+    assert len(events) == 2  # backed off and came again: a new bump
