@@ -237,8 +237,8 @@ def _add_train(sub) -> None:
     p.add_argument(
         "--bf16",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="bf16 autocast (default on; --no-bf16 for fp32)",
+        default=None,
+        help="bf16 autocast on or off (default: whichever a quick probe finds faster here)",
     )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(handler=_cmd_train)
@@ -250,19 +250,17 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     from navstack.grid import OccupancyGrid
     from navstack.layers.learned import BUNDLED_MODEL
     from navstack.learning.checkpoint import load_checkpoint
-    from navstack.learning.scoring import score_map
+    from navstack.learning.scoring import layer_scores
+    from navstack.learning.segcache import segment_cached
     from navstack.mapio import load_map, save_map
 
     out = Path(args.out)
     if out.suffix not in (".yaml", ".yml"):
         out = out.with_suffix(".yaml")
     grid = load_map(args.map)
-    outputs = [
-        out,
-        out.with_suffix(".png"),
-        out.with_suffix(".npy"),
-        out.with_suffix(".heatmap.png"),
-    ]
+    outputs = [out, out.with_suffix(".png"), out.with_suffix(".npy")]
+    if args.heatmap:
+        outputs.append(out.with_suffix(".heatmap.png"))
     inputs = {Path(args.map).resolve(), Path(grid.meta["image"]).resolve()}
     for path in outputs:
         if path.resolve() in inputs:
@@ -271,14 +269,13 @@ def _cmd_segment(args: argparse.Namespace) -> int:
                 "choose another --out"
             )
     model, cfg = load_checkpoint(args.model or BUNDLED_MODEL)
-    scores = score_map(
-        grid,
-        model,
-        cfg.resolution,
-        calibration=cfg.calibration,
-        orientations=args.orientations,
-        raw=args.raw,
+    probs = segment_cached(
+        grid, model, cfg.resolution, orientations=args.orientations, disk=args.cache
     )
+    if args.raw:
+        scores = probs.astype(np.float32)
+    else:
+        scores = layer_scores(probs, grid.trinary(), cfg.calibration)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_map(
         OccupancyGrid(info=grid.info, data=scores, occupied_thresh=1.0, free_thresh=0.0),
@@ -287,12 +284,12 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         image_format="png",
     )
     np.save(out.with_suffix(".npy"), scores)
-    _heatmap(grid, scores, out.with_suffix(".heatmap.png"))
+    if args.heatmap:
+        _heatmap(grid, scores, out.with_suffix(".heatmap.png"))
     known = ~np.isnan(scores)
     print(
         f"{args.map}: {int((scores[known] > 0.5).sum())} of {int(known.sum())} known cells "
-        f"scored above 0.5; wrote {out}, {out.with_suffix('.npy')}, "
-        f"{out.with_suffix('.heatmap.png')}"
+        f"scored above 0.5; wrote {', '.join(str(p) for p in outputs)}"
     )
     return 0
 
@@ -363,7 +360,9 @@ def _add_segment(sub) -> None:
         "resampled to it and back. The score written is the one the learned layer uses: the "
         "network's probability, calibrated by the checkpoint, and 1 on the map's occupied "
         "cells (--raw: the network's own probability). Writes OUT.yaml/.png (scale mode), "
-        "OUT.npy (float32, NaN = unknown, indexed like the map's grid) and OUT.heatmap.png.",
+        "OUT.npy (float32, NaN = unknown, indexed like the map's grid) and, with --heatmap, "
+        "OUT.heatmap.png. The raw segmentation is cached beside the input map "
+        "(.navstack-cache/; --no-cache: not read or written).",
     )
     p.add_argument("map", help="ROS map yaml")
     p.add_argument("--model", help="checkpoint directory (default: the bundled model)")
@@ -371,6 +370,15 @@ def _add_segment(sub) -> None:
     p.add_argument("--orientations", type=orientations, default=8, help="1 to 64 (default 8)")
     p.add_argument(
         "--raw", action="store_true", help="the network's probability, uncalibrated and unfused"
+    )
+    p.add_argument(
+        "--heatmap", action="store_true", help="also draw OUT.heatmap.png (scores over the map)"
+    )
+    p.add_argument(
+        "--cache",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="reuse and keep the segmentation in .navstack-cache/ beside the map (default on)",
     )
     p.set_defaults(handler=_cmd_segment)
 
@@ -491,7 +499,12 @@ def _add_retrain(sub) -> None:
     p.add_argument("--val", help="validation dataset")
     p.add_argument("--epochs", type=positive_int, default=10)
     p.add_argument("--seed", type=seed_int, default=0)
-    p.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument(
+        "--bf16",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="bf16 autocast on or off (default: whichever a quick probe finds faster here)",
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(handler=_cmd_retrain)
 

@@ -19,11 +19,8 @@ layer's memory (:meth:`LearnedLayer.state`), carried across runs and restarts.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 import threading
-import weakref
-from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -108,6 +105,9 @@ class LearnedParams:
     online_steps: int = 150
     #: Segment under bf16 autocast (faster on AMX CPUs); fp32 otherwise.
     bf16: bool = False
+    #: Keep the static map's segmentation on disk beside its map.yaml (``.navstack-cache/``)
+    #: and start from it next time (navstack.learning.segcache); false: memory only.
+    cache: bool = True
     #: Fields holding paths, resolved against the config file by navstack.config.
     path_fields: ClassVar[tuple[str, ...]] = ("model",)
 
@@ -188,31 +188,6 @@ def scores_to_costs(
     return costs
 
 
-#: Whole-map segmentations by (map, model, settings), shared by the learned layers of a process:
-#: a robot that restarts its navigator, or a benchmark that drives one map many times, never
-#: segments the same map with the same network twice.
-_SEGMENTATIONS: OrderedDict[tuple, np.ndarray] = OrderedDict()
-_SEGMENTATION_CACHE_SIZE = 8
-_MODEL_FINGERPRINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def _fingerprint(trinary: np.ndarray, info: GridInfo) -> str:
-    return hashlib.sha1(repr(info).encode() + np.ascontiguousarray(trinary).tobytes()).hexdigest()
-
-
-def _model_fingerprint(model) -> str:
-    """A digest of the network's weights (kept per network object: weights never change in
-    place here, a fine-tune makes a new network)."""
-    fp = _MODEL_FINGERPRINTS.get(model)
-    if fp is None:
-        h = hashlib.sha1(type(model).__name__.encode())
-        for name, t in model.state_dict().items():
-            h.update(name.encode())
-            h.update(t.detach().cpu().contiguous().numpy().tobytes())
-        fp = _MODEL_FINGERPRINTS[model] = h.hexdigest()
-    return fp
-
-
 class LearnedLayer(CostLayer):
     """Segments the static map with a collision network and marks likely collisions."""
 
@@ -280,9 +255,11 @@ class LearnedLayer(CostLayer):
             info = self.info
             near = disc_cells(info, bump.point, p.confirm_radius)
             win = CellWindow(
-                int(near[:, 0].min()), int(near[:, 0].max()) + 1,
-                int(near[:, 1].min()), int(near[:, 1].max()) + 1,
-            )  # fmt: skip
+                int(near[:, 0].min()),
+                int(near[:, 0].max()) + 1,
+                int(near[:, 1].min()),
+                int(near[:, 1].max()) + 1,
+            )
             local = np.zeros(win.shape, dtype=bool)
             rel = near - (win.row0, win.col0)
             local[rel[:, 0], rel[:, 1]] = True
@@ -496,33 +473,18 @@ class LearnedLayer(CostLayer):
         return abs(info.resolution - self._model_resolution) > 1e-9
 
     def _segment_all(self) -> None:
-        from navstack.learning.segmentation import segment_map
+        from navstack.learning.segcache import segment_cached
 
         grid = self._grid
-        trinary = grid.trinary()
-        dtype = "bf16" if self.params.bf16 else "float32"
-        key = (
-            _fingerprint(trinary, grid.info),
-            _model_fingerprint(self.model),
+        probs = segment_cached(
+            grid,
+            self.model,
             self._model_resolution,
-            self.params.orientations,
-            dtype,
+            orientations=self.params.orientations,
+            dtype="bf16" if self.params.bf16 else "float32",
+            disk=self.params.cache,
         )
-        probs = _SEGMENTATIONS.get(key)
-        if probs is None:
-            probs = segment_map(
-                grid,
-                self.model,
-                self._model_resolution,
-                orientations=self.params.orientations,
-                dtype=dtype,
-            ).data
-            _SEGMENTATIONS[key] = probs
-            while len(_SEGMENTATIONS) > _SEGMENTATION_CACHE_SIZE:
-                _SEGMENTATIONS.popitem(last=False)
-        else:
-            _SEGMENTATIONS.move_to_end(key)
-        self._trinary = trinary
+        self._trinary = grid.trinary()
         self._set_probabilities(probs.copy(), None)
 
     def _segment_changed(self, trinary: np.ndarray, changed: np.ndarray) -> None:

@@ -70,7 +70,9 @@ def test_train_writes_a_loadable_checkpoint_of_the_requested_size(pipeline):
 
 def test_segment_writes_map_image_probabilities_and_heatmap(pipeline, capsys):
     out = pipeline["root"] / "seg" / "bathroom.yaml"
-    rc = cli("segment", _map_yaml(pipeline), "--model", pipeline["model"], "--out", out)
+    rc = cli(
+        "segment", _map_yaml(pipeline), "--model", pipeline["model"], "--out", out, "--heatmap"
+    )
     assert rc == 0
     for suffix in (".yaml", ".png", ".npy", ".heatmap.png"):
         assert (out.parent / f"bathroom{suffix}").is_file(), suffix

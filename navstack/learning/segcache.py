@@ -1,0 +1,157 @@
+"""Whole-map segmentations, never computed twice: in memory across runs, on disk beside the map.
+
+A static map's segmentation depends only on the map's content, the network's weights, the
+resolution it works at, the orientations and the dtype; :func:`segment_cached` keys it by all
+five. In memory, the last few are shared by every learned layer of a process (a benchmark
+that drives one map many times, a navigator rebuilt per run). On disk, a map loaded from a
+``map.yaml`` keeps its segmentations in ``.navstack-cache/`` beside that file, so the next
+process starts from them. A cache file that cannot be read, or does not match, is recomputed
+and replaced; a folder that cannot be written is simply not cached in. Pass ``disk=False``
+(``cache: false`` in the layer, ``navstack segment --no-cache``) to keep off the disk.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import weakref
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+from navstack.grid import GridInfo, OccupancyGrid
+
+log = logging.getLogger("navstack.segcache")
+
+#: Folder, beside a map's YAML file, that holds its cached segmentations.
+CACHE_DIR = ".navstack-cache"
+#: Segmentations kept in memory per process (least recently used dropped first).
+MEMORY_SIZE = 8
+
+_MEMORY: OrderedDict[str, np.ndarray] = OrderedDict()
+_MODEL_FINGERPRINTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def map_fingerprint(trinary: np.ndarray, info: GridInfo) -> str:
+    """Digest of a map's grid and trinary content."""
+    return hashlib.sha1(repr(info).encode() + np.ascontiguousarray(trinary).tobytes()).hexdigest()
+
+
+def model_fingerprint(model) -> str:
+    """Digest of a network's type and weights (kept per network object: weights never change
+    in place here, a fine-tune makes a new network)."""
+    fp = _MODEL_FINGERPRINTS.get(model)
+    if fp is None:
+        h = hashlib.sha1(type(model).__name__.encode())
+        for name, t in model.state_dict().items():
+            h.update(name.encode())
+            h.update(t.detach().cpu().contiguous().numpy().tobytes())
+        fp = _MODEL_FINGERPRINTS[model] = h.hexdigest()
+    return fp
+
+
+def cache_key(
+    trinary: np.ndarray,
+    info: GridInfo,
+    model,
+    model_resolution: float,
+    orientations: int,
+    dtype: str,
+) -> str:
+    """The key of one segmentation: map, weights, resolution, orientations, dtype."""
+    parts = (
+        map_fingerprint(trinary, info),
+        model_fingerprint(model),
+        f"{float(model_resolution):.9g}",
+        str(int(orientations)),
+        str(dtype),
+    )
+    return hashlib.sha1("|".join(parts).encode()).hexdigest()[:20]
+
+
+def disk_path(grid: OccupancyGrid, key: str) -> Path | None:
+    """Where the segmentation ``key`` of ``grid`` lives on disk (None: not from a file)."""
+    src = grid.meta.get("yaml")
+    if not src:
+        return None
+    yaml = Path(src)
+    return yaml.parent / CACHE_DIR / f"{yaml.stem}.{key}.npy"
+
+
+def _read(path: Path, shape: tuple[int, int]) -> np.ndarray | None:
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as e:
+        log.warning("%s: unreadable cached segmentation (%s); segmenting again", path, e)
+        return None
+    if arr.shape != shape or arr.dtype != np.float32:
+        log.warning(
+            "%s: cached segmentation of shape %s %s, expected %s float32; segmenting again",
+            path,
+            arr.shape,
+            arr.dtype,
+            shape,
+        )
+        return None
+    finite = arr[~np.isnan(arr)]
+    if finite.size and (finite.min() < 0.0 or finite.max() > 1.0):
+        log.warning("%s: cached segmentation holds values outside [0, 1]; segmenting again", path)
+        return None
+    return arr
+
+
+def _write(path: Path, probs: np.ndarray) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(exist_ok=True)
+        with open(tmp, "wb") as f:
+            np.save(f, probs, allow_pickle=False)
+        os.replace(tmp, path)
+    except OSError as e:
+        log.debug("%s: segmentation not cached (%s)", path, e)
+        tmp.unlink(missing_ok=True)
+
+
+def segment_cached(
+    grid: OccupancyGrid,
+    model,
+    model_resolution: float,
+    *,
+    orientations: int = 8,
+    dtype: str = "float32",
+    disk: bool = True,
+) -> np.ndarray:
+    """(rows, cols) float32 collision probabilities of ``grid`` as
+    :func:`~navstack.learning.segmentation.segment_map` gives them, from the memory or disk
+    cache when this map was segmented before with the same network and settings. The
+    returned array is the cache's own: copy it before writing to it."""
+    trinary = grid.trinary()
+    key = cache_key(trinary, grid.info, model, model_resolution, orientations, dtype)
+    probs = _MEMORY.get(key)
+    if probs is not None:
+        _MEMORY.move_to_end(key)
+        return probs
+    path = disk_path(grid, key) if disk else None
+    probs = None if path is None else _read(path, grid.info.shape)
+    if probs is None:
+        from navstack.learning.segmentation import segment_map
+
+        probs = segment_map(
+            grid, model, model_resolution, orientations=orientations, dtype=dtype
+        ).data.astype(np.float32, copy=False)
+        if path is not None:
+            _write(path, probs)
+    probs.setflags(write=False)
+    _MEMORY[key] = probs
+    while len(_MEMORY) > MEMORY_SIZE:
+        _MEMORY.popitem(last=False)
+    return probs
+
+
+def clear_memory() -> None:
+    """Forget the in-memory segmentations (the disk cache stays)."""
+    _MEMORY.clear()

@@ -1,0 +1,162 @@
+"""Segmentation cache: in memory across layers, on disk beside the map, never wrong."""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import navstack.learning.segmentation as segmentation
+from navstack.cli import main
+from navstack.grid import GridInfo, OccupancyGrid
+from navstack.layers.learned import LearnedLayer, LearnedParams
+from navstack.learning import segcache
+from navstack.learning.checkpoint import ModelConfig, save_checkpoint
+from navstack.learning.models import build_model
+from navstack.learning.segmentation import segment_map
+from navstack.mapio import load_map, save_map
+
+N = 20
+
+
+def _model(seed: int = 0):
+    torch_gen = torch.Generator().manual_seed(seed)
+    model = build_model("dilated_fcn_lenet", N)
+    with torch.no_grad():
+        for p in model.parameters():
+            scale = math.sqrt(2.0 / max(1, int(np.prod(p.shape[1:])))) if p.dim() > 1 else 0.1
+            p.copy_(torch.randn(p.shape, generator=torch_gen) * scale)
+    return model.eval()
+
+
+@pytest.fixture
+def map_file(tmp_path: Path) -> Path:
+    rng = np.random.default_rng(3)
+    data = rng.choice(np.array([0.0, 1.0, np.nan], np.float32), (40, 44), p=[0.8, 0.15, 0.05])
+    path = tmp_path / "maps" / "room.yaml"
+    save_map(OccupancyGrid(GridInfo(0.05, 44, 40, 0.5, -1.0, 0.0), data), path)
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _fresh_memory():
+    segcache.clear_memory()
+    yield
+    segcache.clear_memory()
+
+
+@pytest.fixture
+def counted(monkeypatch) -> list[int]:
+    """Counts the real segmentations (cache misses)."""
+    calls = [0]
+    real = segmentation.segment_map
+
+    def spy(*a, **kw):
+        calls[0] += 1
+        return real(*a, **kw)
+
+    monkeypatch.setattr(segmentation, "segment_map", spy)
+    return calls
+
+
+def _cache_files(map_file: Path) -> list[Path]:
+    return sorted((map_file.parent / segcache.CACHE_DIR).glob("*.npy"))
+
+
+def test_a_map_file_is_segmented_once_then_read_from_beside_it(map_file, counted):
+    model = _model()
+    grid = load_map(map_file)
+    first = segcache.segment_cached(grid, model, 0.05)
+    assert counted[0] == 1 and len(_cache_files(map_file)) == 1
+    np.testing.assert_array_equal(first, segment_map(grid, model, 0.05).data)
+    segcache.clear_memory()  # a new process: only the disk remains
+    again = segcache.segment_cached(load_map(map_file), model, 0.05)
+    assert counted[0] == 1
+    np.testing.assert_array_equal(again, first)
+    assert not again.flags.writeable  # the cache's own array
+
+
+def test_the_key_holds_weights_orientations_dtype_and_map_content(map_file, counted):
+    grid = load_map(map_file)
+    segcache.segment_cached(grid, _model(0), 0.05)
+    segcache.segment_cached(grid, _model(1), 0.05)
+    segcache.segment_cached(grid, _model(0), 0.05, orientations=4)
+    segcache.segment_cached(grid, _model(0), 0.05, dtype="bf16")
+    changed = OccupancyGrid(grid.info, grid.data.copy(), meta=dict(grid.meta))
+    changed.data[20, 20] = 1.0 - np.nan_to_num(changed.data[20, 20])
+    segcache.segment_cached(changed, _model(0), 0.05)
+    assert counted[0] == 5 and len(_cache_files(map_file)) == 5
+
+
+@pytest.mark.parametrize(
+    "damage", [b"not a numpy file", "wrong shape", "out of range"], ids=["bytes", "shape", "range"]
+)
+def test_a_damaged_cache_file_is_recomputed_and_replaced(map_file, counted, caplog, damage):
+    model = _model()
+    good = segcache.segment_cached(load_map(map_file), model, 0.05).copy()
+    (path,) = _cache_files(map_file)
+    if damage == "wrong shape":
+        np.save(path, np.zeros((3, 3), np.float32))
+    elif damage == "out of range":
+        np.save(path, np.full(good.shape, 7.0, np.float32))
+    else:
+        path.write_bytes(damage)
+    segcache.clear_memory()
+    with caplog.at_level(logging.WARNING, logger="navstack.segcache"):
+        again = segcache.segment_cached(load_map(map_file), model, 0.05)
+    assert counted[0] == 2 and str(path) in caplog.text
+    np.testing.assert_array_equal(again, good)
+    np.testing.assert_array_equal(np.load(path), good)  # replaced with the right one
+
+
+def test_an_unwritable_folder_is_not_cached_in_and_still_segments(map_file, counted, monkeypatch):
+    def refuse(*a, **kw):
+        raise PermissionError("read-only")
+
+    monkeypatch.setattr(Path, "mkdir", refuse)
+    probs = segcache.segment_cached(load_map(map_file), _model(), 0.05)
+    assert probs.shape == (40, 44) and not _cache_files(map_file)
+    assert not list(map_file.parent.glob(".*.tmp"))
+
+
+def test_the_learned_layer_shares_the_cache_and_can_stay_off_the_disk(map_file, counted):
+    model = _model()
+    a = LearnedLayer(LearnedParams(cache=False), model=model)
+    a.on_map(load_map(map_file))
+    assert counted[0] == 1 and not _cache_files(map_file)
+    b = LearnedLayer(LearnedParams(), model=model)  # a second navigator, same process
+    b.on_map(load_map(map_file))
+    assert counted[0] == 1  # from memory
+    segcache.clear_memory()
+    c = LearnedLayer(LearnedParams(), model=model)
+    c.on_map(load_map(map_file))
+    assert counted[0] == 2 and len(_cache_files(map_file)) == 1
+    np.testing.assert_array_equal(a.probabilities, c.probabilities)
+    c.probabilities[0, 0] = 0.25  # the layer's copy, not the cache's
+    segcache.clear_memory()
+    d = LearnedLayer(LearnedParams(), model=model)
+    d.on_map(load_map(map_file))
+    assert counted[0] == 2
+    np.testing.assert_array_equal(d.probabilities, a.probabilities)
+
+
+def test_navstack_segment_reuses_the_cache_and_no_cache_keeps_off_disk(map_file, counted, tmp_path):
+    config = ModelConfig.of_model(_model(), resolution=0.05)
+    ckpt = save_checkpoint(tmp_path / "ckpt", _model(), config)
+    base = ["segment", str(map_file), "--model", str(ckpt)]
+    assert main([*base, "--out", str(tmp_path / "a.yaml"), "--no-cache"]) == 0
+    assert counted[0] == 1 and not _cache_files(map_file)
+    assert not (tmp_path / "a.heatmap.png").exists()  # the picture is asked for
+    segcache.clear_memory()
+    assert main([*base, "--out", str(tmp_path / "b.yaml")]) == 0
+    segcache.clear_memory()
+    assert main([*base, "--out", str(tmp_path / "c.yaml"), "--raw"]) == 0
+    assert counted[0] == 2 and len(_cache_files(map_file)) == 1
+    a, b = np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy")
+    np.testing.assert_array_equal(a, b)
+    c = np.load(tmp_path / "c.npy")
+    assert not np.array_equal(np.nan_to_num(c), np.nan_to_num(b))  # raw: not fused
