@@ -3,9 +3,10 @@
 Weighted cross-entropy (collision weight 2), plain SGD, learning rate 0.025 halved after each
 epoch, 10 epochs, mini-batches of 32, nothing augmented. The network is trained on patches
 (one output per patch) and, being fully convolutional, segments whole maps afterwards.
-bf16 autocast on the CPU (``TrainParams.bf16``, on by default) is several times faster on AMX
-machines; the weights stay fp32 and the accuracy is checked on the validation set like any
-other run.
+bf16 autocast on the CPU (``TrainParams.bf16``) is several times faster on AMX machines and
+far slower on cores without bf16 hardware, so by default (``None``) a few timed training steps
+in this process pick it (:func:`bf16_trains_faster`); the weights stay fp32 and the accuracy
+is checked on the validation set like any other run.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,8 @@ class TrainParams:
     collision_weight: float = 2.0
     momentum: float = 0.0
     seed: int = 0
-    bf16: bool = True
+    #: bf16 autocast: True, False, or None = whichever a probe here and now finds faster.
+    bf16: bool | None = None
     threads: int = 0
     #: Early stopping: end when validation AP has not improved for this many epochs and keep
     #: the best epoch's weights (0 = train every epoch, the paper's way).
@@ -63,6 +65,43 @@ class TrainParams:
             canonical_model_type(self.model_type)
         except ConfigError as e:
             raise ConfigError(f"train.{e}") from None
+
+
+def bf16_trains_faster(
+    model_type: str = "dilated_fcn_lenet", input_size: int = 60, steps: int = 5
+) -> bool:
+    """True when bf16 autocast trains ``model_type`` faster than fp32 on this CPU (by 20 %),
+    timed on a few batches of 32 here and now. The bf16 steps stop early once they have taken
+    twice the fp32 time, so a CPU without bf16 hardware costs only a moment."""
+    model = build_model(model_type, input_size)
+    opt = torch.optim.SGD(model.parameters(), lr=1e-3)
+    x = torch.rand(32, 1, input_size, input_size)
+
+    def seconds_per_step(bf16: bool, budget: float) -> float:
+        done, t0 = 0, time.perf_counter()
+        for i in range(steps + 1):  # the first step warms up
+            if i == 1:
+                t0 = time.perf_counter()
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                loss = model(x).float().mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            done = i
+            if i and time.perf_counter() - t0 > budget:
+                break
+        return (time.perf_counter() - t0) / max(done, 1)
+
+    with torch.random.fork_rng():
+        fp32 = seconds_per_step(False, math.inf)
+        return seconds_per_step(True, 2 * steps * fp32) < fp32 / 1.2
+
+
+def resolve_bf16(params: TrainParams) -> TrainParams:
+    """``params`` with ``bf16`` decided (probed when it is None)."""
+    if params.bf16 is not None:
+        return params
+    return replace(params, bf16=bf16_trains_faster(params.model_type, params.input_size))
 
 
 def _codes(ds: CollisionDataset, n: int, chunk: int = 8192) -> np.ndarray:
@@ -103,6 +142,7 @@ def train(
     """Train a fresh network; returns it and one log record per epoch (loss, validation AP)."""
     if params.threads:
         torch.set_num_threads(params.threads)
+    params = resolve_bf16(params)
     with torch.random.fork_rng():  # seeds the initial weights without touching the caller's RNG
         torch.manual_seed(params.seed)
         return _train(train_set, params=params, val_set=val_set, progress=progress, log=log)
@@ -272,6 +312,7 @@ def train_to_directory(
         resolution = found
     resolution = 0.05 if resolution is None else resolution
     out.mkdir(parents=True, exist_ok=True)
+    params = resolve_bf16(params)
     model, history = train(train_set, params=params, val_set=val_set, progress=progress)
     keys = {
         **{

@@ -227,3 +227,29 @@ def test_without_ground_truth_maps_nothing_is_calibrated(data, tmp_path):
         train_set, tmp_path / "m", params=FAST, val_set=val_set, progress=False
     )
     assert load_checkpoint(out)[1].calibration is None
+
+
+def test_bf16_is_decided_by_a_probe_unless_set(monkeypatch):
+    import navstack.learning.training as training
+
+    calls = []
+
+    def probe(model_type, input_size, steps=5):
+        calls.append((model_type, input_size))
+        return False
+
+    monkeypatch.setattr(training, "bf16_trains_faster", probe)
+    assert training.resolve_bf16(TrainParams(input_size=N)).bf16 is False
+    assert calls == [("dilated_fcn_lenet", N)]
+    assert training.resolve_bf16(TrainParams(input_size=N, bf16=True)).bf16 is True
+    assert len(calls) == 1  # a setting is never second-guessed
+
+
+def test_the_bf16_probe_answers_in_moments():
+    import time
+
+    from navstack.learning.training import bf16_trains_faster
+
+    t0 = time.perf_counter()
+    assert bf16_trains_faster(input_size=N, steps=2) in (True, False)
+    assert time.perf_counter() - t0 < 30
