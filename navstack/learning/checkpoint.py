@@ -248,8 +248,13 @@ def _check_state(path: Path, state: Mapping[str, torch.Tensor], config: ModelCon
 def _matching_type(state: Mapping[str, torch.Tensor], config: ModelConfig) -> str | None:
     shapes = {k: tuple(v.shape) for k, v in state.items()}
     for mt in MODEL_TYPES:
-        if mt != config.model_type and expected_shapes(mt, config.input_size) == shapes:
-            return mt
+        if mt == config.model_type:
+            continue
+        try:
+            if expected_shapes(mt, config.input_size) == shapes:
+                return mt
+        except ConfigError:  # a type that has no network of this input size
+            continue
     return None
 
 

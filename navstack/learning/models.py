@@ -12,6 +12,8 @@ the same network trains as a patch classifier and segments whole maps (paper Sec
   inputs (the paper's slow "patch classification" baseline).
 - :class:`FCNLeNet`: the same LeNet weights run convolutionally; pooling makes its output
   stride 4, and bilinear x4 upsampling brings it back to full resolution.
+- :class:`StudentNet` (beyond the paper): one pass over the unrotated map, trained to give
+  the dilated FCN's maximum over 8 headings (``orientation_free``: segmentation runs it once).
 
 All three name their parameters ``conv1, conv2, fc1, fc2, fc3``; the two LeNets share shapes,
 so a trained :class:`LeNetPatch` state dict loads into :class:`FCNLeNet` and vice versa.
@@ -30,7 +32,7 @@ from navstack.errors import ConfigError
 from navstack.limits import quote
 
 #: Canonical model_type names accepted by :func:`build_model`.
-MODEL_TYPES: tuple[str, ...] = ("dilated_fcn_lenet", "lenet", "fcn_lenet")
+MODEL_TYPES: tuple[str, ...] = ("dilated_fcn_lenet", "lenet", "fcn_lenet", "student")
 
 #: Smallest input size: fc1's kernel k = n / 4 - 3 must be at least 1.
 MIN_INPUT_SIZE = 16
@@ -195,10 +197,48 @@ class FCNLeNet(_LeNet):
         return upsample_stride4(self.coarse(x), x.shape[-2] - n + 1, x.shape[-1] - n + 1)
 
 
+class StudentNet(CollisionNet):
+    """A single-pass network distilled from the dilated FCN's 8-heading maximum (beyond the
+    paper): six 3 x 3 convolutions with dilations 1, 2, 4, 8, 16, 16 (receptive field
+    95 cells, which covers the teacher's 60-cell window at every heading: 30 * sqrt(2) < 47)
+    and two 1 x 1 layers. It sees the map unrotated and answers for the worst heading, so
+    segmentation runs it once instead of 8 times, at about 1/80 of the teacher's FLOPs per
+    cell. ``input_size`` is 96: the first input row and column are not read, so output
+    ``[u, v]`` is the pose at ``[u + 48, v + 48]`` as for the other networks."""
+
+    model_type = "student"
+    orientation_free = True
+    #: The only input size: the receptive field is fixed by the dilations.
+    INPUT_SIZE = 96
+    DILATIONS = (1, 2, 4, 8, 16, 16)
+    WIDTHS = (24, 24, 32, 32, 32, 32)
+
+    def __init__(self, n: int = INPUT_SIZE) -> None:
+        if n != self.INPUT_SIZE:
+            raise ConfigError(f"input_size: the student network's is {self.INPUT_SIZE}, got {n}")
+        super().__init__(n)
+        chans = (1, *self.WIDTHS)
+        self.convs = nn.ModuleList(
+            nn.Conv2d(chans[i], chans[i + 1], kernel_size=3, dilation=d)
+            for i, d in enumerate(self.DILATIONS)
+        )
+        self.head = nn.Conv2d(chans[-1], 32, kernel_size=1)
+        self.out = nn.Conv2d(32, 2, kernel_size=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 1, H, W) occupancy -> (B, 2, H - 95, W - 95) logits (heading-free)."""
+        self._check_input(x)
+        x = x[..., 1:, 1:]
+        for conv in self.convs:
+            x = F.relu(conv(x))
+        return self.out(F.relu(self.head(x)))
+
+
 _CLASSES: dict[str, type[CollisionNet]] = {
     "dilated_fcn_lenet": DilatedFCNLeNet,
     "lenet": LeNetPatch,
     "fcn_lenet": FCNLeNet,
+    "student": StudentNet,
 }
 
 
@@ -212,6 +252,8 @@ def canonical_model_type(name: object) -> str:
     """
     if isinstance(name, str):
         key = re.sub(r"[^a-z0-9]", "", name.lower())
+        if "student" in key or "distil" in key:
+            return "student"
         if "dilat" in key:
             return "dilated_fcn_lenet"
         if any(t in key for t in ("fcn", "upsampl", "bilinear")):
@@ -243,6 +285,13 @@ def conv_flops(model: CollisionNet, rows: int, cols: int) -> int:
     of ``model`` over a (rows, cols) input, as :meth:`forward` computes them (LeNetPatch
     counts every window separately); bias adds, ReLU and pooling are not counted."""
     n = model.input_size
+    if isinstance(model, StudentNet):
+        total, h, w = 0, rows - 1, cols - 1
+        for conv in (*model.convs, model.head, model.out):
+            kh, kw = conv.kernel_size
+            h, w = h - conv.dilation[0] * (kh - 1), w - conv.dilation[1] * (kw - 1)
+            total += 2 * h * w * conv.out_channels * conv.in_channels * kh * kw
+        return total
     if isinstance(model, LeNetPatch) and (rows > n or cols > n):
         return (rows - n + 1) * (cols - n + 1) * conv_flops(model, n, n)
     total = 0

@@ -298,6 +298,12 @@ def segment_orientations(
     if t.ndim != 2:
         raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
     win = _check_window(window, t.shape)
+    k = _orientation_count(orientations)
+    if k > 1 and getattr(model, "orientation_free", False):  # one pass answers every heading
+        one = segment_orientations(
+            model, t, orientations=1, window=win, device=device, dtype=dtype, tile=tile
+        )
+        return np.repeat(one, k, axis=0)
     run = _Runner(model, device, dtype)
     padded = padded_map(t)
     n = model.input_size

@@ -64,7 +64,7 @@ def test_lenet_baselines_have_receptive_field_n(cls, n):
         assert model(torch.zeros(1, 1, n + 2, n + 5)).shape == (1, 2, 3, 6)
 
 
-@pytest.mark.parametrize("model_type", MODEL_TYPES)
+@pytest.mark.parametrize("model_type", [t for t in MODEL_TYPES if t != "student"])
 def test_state_dict_keys_are_conv1_to_fc3_weights_and_biases(model_type):
     assert list(build_model(model_type, 60).state_dict()) == KEYS
 

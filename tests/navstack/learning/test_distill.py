@@ -1,0 +1,127 @@
+"""The single-pass student network and its distillation from the paper's network."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from navstack.errors import ConfigError
+from navstack.grid import GridInfo, OccupancyGrid
+from navstack.learning.checkpoint import ModelConfig, load_checkpoint, save_checkpoint
+from navstack.learning.distill import DistillParams, distill, teacher_targets
+from navstack.learning.models import (
+    StudentNet,
+    build_model,
+    canonical_model_type,
+    conv_flops,
+)
+from navstack.learning.segmentation import segment, segment_orientations
+
+
+def _centre_student(p_free: float, p_occupied: float) -> StudentNet:
+    """A student whose collision probability is a function of the pose's own cell only."""
+    model = StudentNet()
+    for p in model.parameters():
+        torch.nn.init.zeros_(p)
+    b = math.log(p_free / (1 - p_free))
+    a = math.log(p_occupied / (1 - p_occupied)) - b
+    with torch.no_grad():
+        for conv in model.convs:
+            conv.weight[0, 0, 1, 1] = 1.0  # the centre tap passes channel 0 on
+        model.head.weight[0, 0, 0, 0] = 1.0
+        model.out.weight[1, 0, 0, 0] = a
+        model.out.bias[1] = b
+    return model.eval()
+
+
+def _maps(count: int = 2, seed: int = 0) -> list[OccupancyGrid]:
+    rng = np.random.default_rng(seed)
+    vals = np.array([0.0, 1.0, np.nan], np.float32)
+    return [
+        OccupancyGrid(GridInfo(0.05, 36, 30), rng.choice(vals, (30, 36), p=[0.7, 0.25, 0.05]))
+        for _ in range(count)
+    ]
+
+
+def test_the_student_has_one_input_size_and_answers_for_its_centre_cell():
+    assert canonical_model_type("Student") == "student" == build_model("student", 96).model_type
+    with pytest.raises(ConfigError, match="input_size"):
+        build_model("student", 60)
+    with torch.no_grad():
+        assert StudentNet()(torch.zeros(1, 1, 96, 101)).shape == (1, 2, 1, 6)
+    t = np.zeros((30, 40), np.float32)
+    t[7, 11] = t[20, 3] = 1.0
+    probs = segment(_centre_student(0.2, 0.9), t, orientations=8)
+    expected = np.where(t == 1.0, 0.9, 0.2)
+    np.testing.assert_allclose(probs, expected, atol=1e-5)  # output [u, v] is cell [u+48, v+48]
+
+
+def test_one_pass_stands_for_every_heading():
+    model = _centre_student(0.3, 0.7)
+    t = _maps(1)[0].trinary()
+    per = segment_orientations(model, t, orientations=8)
+    assert per.shape == (8, *t.shape)
+    for k in range(1, 8):
+        np.testing.assert_array_equal(per[k], per[0])
+
+
+def test_the_student_costs_a_small_share_of_the_teachers_flops():
+    teacher, student = build_model("dilated_fcn_lenet", 60), StudentNet()
+    per_cell_teacher = 8 * conv_flops(teacher, 159, 159) / 100**2
+    per_cell_student = conv_flops(student, 195, 195) / 100**2
+    assert per_cell_student * 20 < per_cell_teacher
+
+
+def test_a_student_checkpoint_loads_back_with_its_type(tmp_path):
+    model = _centre_student(0.2, 0.8)
+    save_checkpoint(tmp_path / "s", model, ModelConfig.of_model(model, resolution=0.05))
+    back, cfg = load_checkpoint(tmp_path / "s")
+    assert isinstance(back, StudentNet) and cfg.model_type == "student"
+    t = _maps(1)[0].trinary()
+    np.testing.assert_array_equal(segment(back, t), segment(model, t))
+
+
+def test_distillation_learns_a_teacher_that_depends_on_the_cell_itself():
+    grids = _maps(2)
+    teacher = _centre_student(0.1, 0.9)  # any network can teach; this one is easy to check
+    targets = teacher_targets(grids, teacher, 0.05)
+    params = DistillParams(steps=300, batch_size=2, crop=24, lr=5e-3)
+    student, history = distill(grids, targets, params=params, log=lambda _: None)
+    assert history[-1]["loss"] < history[0]["loss"]
+    err = [
+        np.nanmean(np.abs(segment(student, g.trinary()) - t))
+        for g, t in zip(grids, targets, strict=True)
+    ]
+    assert max(err) < 0.15
+
+
+def test_distillation_refuses_mismatched_targets_and_bad_settings():
+    grids = _maps(1)
+    with pytest.raises(ValueError, match="target shape"):
+        distill(grids, [np.zeros((3, 3), np.float32)])
+    with pytest.raises(ConfigError, match="distill.steps"):
+        DistillParams(steps=0)
+    with pytest.raises(ConfigError, match="distill.lr"):
+        DistillParams(lr=float("nan"))
+
+
+def test_the_shipped_student_config_builds_a_learned_layer_that_runs_it_once():
+    from pathlib import Path
+
+    from navstack.config import build_costmap, load_config
+    from navstack.layers.learned import LearnedLayer
+
+    root = Path(__file__).resolve().parents[3]
+    config = load_config(root / "configs" / "learned_student.yaml")
+    lc = build_costmap(config, _maps(1)[0])
+    lc.update()
+    (layer,) = [la for la in lc.layers if isinstance(la, LearnedLayer)]
+    assert isinstance(layer.model, StudentNet) and layer.segmentations == 1
+    known = ~np.isnan(layer.probabilities)
+    assert (
+        known.any()
+        and ((layer.probabilities[known] >= 0) & (layer.probabilities[known] <= 1)).all()
+    )
