@@ -26,9 +26,10 @@ import pstats  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from collections import defaultdict  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+from collections.abc import Callable, Iterator  # noqa: E402
+from contextlib import contextmanager  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any  # noqa: E402
+from typing import TYPE_CHECKING, Any  # noqa: E402
 
 import navstack.navigator as navigator_mod  # noqa: E402
 from navstack.config import StackConfig, load_config  # noqa: E402
@@ -43,12 +44,17 @@ from sims.physics import Simulator  # noqa: E402
 from sims.scenario import load_scenario, run_once  # noqa: E402
 from sims.worlds import generate_world  # noqa: E402
 
+if TYPE_CHECKING:
+    from benchmarks.suite import Row
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "fig1_office.yaml"
 CONFIGS = {
     "baseline": ROOT / "configs" / "baseline.yaml",
     "bumper": ROOT / "configs" / "bumper.yaml",
 }
+#: The suite also drives the learned-collision config (left out of this script's main).
+SUITE_CONFIGS = {**CONFIGS, "learned": ROOT / "configs" / "learned.yaml"}
 TARGET_RTF = 20.0
 
 #: Accumulated wall seconds and call counts per instrumented function.
@@ -73,16 +79,40 @@ def _timed(name: str, fn: Callable, record: bool = False) -> Callable:
     return wrapper
 
 
-def instrument() -> None:
-    """Wrap the hot calls with timers (class attributes, so every instance is timed)."""
-    Simulator.step = _timed("physics", Simulator.step, record=True)
-    Laser.scan = _timed("laser", Laser.scan)
-    Navigator.step = _timed("navigator", Navigator.step)
-    LayeredCostmap.update = _timed("costmap", LayeredCostmap.update)
-    DijkstraPlanner.plan = _timed("planner", DijkstraPlanner.plan)
-    navigator_mod.path_blocked = _timed("path_blocked", navigator_mod.path_blocked)
-    DwaController.compute = _timed("controller", DwaController.compute)
-    VelocitySmoother.smooth = _timed("smoother", VelocitySmoother.smooth)
+_HOOKS = (
+    (Simulator, "step", "physics", True),
+    (Laser, "scan", "laser", False),
+    (Navigator, "step", "navigator", False),
+    (LayeredCostmap, "update", "costmap", False),
+    (DijkstraPlanner, "plan", "planner", False),
+    (navigator_mod, "path_blocked", "path_blocked", False),
+    (DwaController, "compute", "controller", False),
+    (VelocitySmoother, "smooth", "smoother", False),
+)
+
+
+def instrument() -> Callable[[], None]:
+    """Wrap the hot calls with timers (class attributes, so every instance is timed); returns
+    the function that puts the originals back."""
+    saved = [(owner, attr, getattr(owner, attr)) for owner, attr, _, _ in _HOOKS]
+    for owner, attr, name, record in _HOOKS:
+        setattr(owner, attr, _timed(name, getattr(owner, attr), record=record))
+
+    def restore() -> None:
+        for owner, attr, fn in saved:
+            setattr(owner, attr, fn)
+
+    return restore
+
+
+@contextmanager
+def instrumented() -> Iterator[None]:
+    """The hot calls timed (:func:`instrument`) inside the block only."""
+    restore = instrument()
+    try:
+        yield
+    finally:
+        restore()
 
 
 def closed_loop(spec, world, occupancy, config: StackConfig) -> tuple[Any, float]:
@@ -91,7 +121,7 @@ def closed_loop(spec, world, occupancy, config: StackConfig) -> tuple[Any, float
     CALLS.clear()
     COMMANDS.clear()
     t0 = time.perf_counter()
-    rec, _ = run_once(
+    rec, nav = run_once(
         world=world,
         occupancy=occupancy,
         config=config,
@@ -102,7 +132,9 @@ def closed_loop(spec, world, occupancy, config: StackConfig) -> tuple[Any, float
         time_limit=spec.time_limit,
         control_rate=spec.control_rate,
     )
-    return rec, time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    nav.close()  # stops the layers' background work (the learned layer's fine-tuning)
+    return rec, wall
 
 
 def physics_only(spec, world, commands: list[tuple[float, float, float]]) -> float:
@@ -114,6 +146,66 @@ def physics_only(spec, world, commands: list[tuple[float, float, float]]) -> flo
     for v, w, dt in commands:
         step(sim, v, w, dt)
     return time.perf_counter() - t0
+
+
+def suite(*, repeats: int, quick: bool) -> list[Row]:
+    """Suite rows: the Fig. 1 office run's real-time factor (simulated s / wall s) for the
+    baseline, bumper and learned configs, pinned to one core, median of ``repeats`` runs
+    after one warm-up run each. Baseline and bumper stand beside the physics-only replay of
+    their commands; the learned config beside the baseline config measured in this run, and
+    its warm-up run, which segments the map, is reported as a row of its own."""
+    from benchmarks.suite import Row, Target, one_core
+
+    spec, _ = load_scenario(SCENARIO)
+    world = generate_world("fig1_office", 0)
+    rows = []
+    with one_core():
+        occupancy = explore_world(world, seed=spec.map.seed, resolution=spec.map.resolution)
+    with one_core(), instrumented():
+        rtf: dict[str, float] = {}
+        first: dict[str, float] = {}
+        for name, path in SUITE_CONFIGS.items():
+            config = load_config(path)
+            rec, wall = closed_loop(spec, world, occupancy, config)  # warm-up: caches, segmentation
+            first[name] = rec.time_s / wall
+            walls, phys = [], []
+            for _ in range(max(1, repeats)):
+                rec, wall = closed_loop(spec, world, occupancy, config)
+                walls.append(wall)
+                phys.append(physics_only(spec, world, list(COMMANDS)))
+            rtf[name] = rec.time_s / statistics.median(walls)
+            run = f"[{name}] Fig. 1 office, {rec.outcome}, {rec.time_s:.1f} sim s"
+            if name == "learned":
+                base, base_rtf = "baseline config, this run", rtf["baseline"]
+            else:
+                base, base_rtf = (
+                    "physics-only replay of its commands",
+                    rec.time_s / statistics.median(phys),
+                )
+            rows.append(
+                Row(
+                    benchmark="closed_loop",
+                    measure=f"{run}, real-time factor",
+                    value=rtf[name],
+                    unit="x real time",
+                    baseline=base,
+                    baseline_value=base_rtf,
+                    better="higher",
+                    target=Target(">=", TARGET_RTF),
+                )
+            )
+    rows.append(
+        Row(
+            benchmark="closed_loop",
+            measure="[learned] first run, segmenting the map included, real-time factor",
+            value=first["learned"],
+            unit="x real time",
+            baseline="baseline config, first run",
+            baseline_value=first["baseline"],
+            better="higher",
+        )
+    )
+    return rows
 
 
 def main() -> None:

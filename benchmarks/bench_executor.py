@@ -19,13 +19,18 @@ import argparse
 import os
 import platform
 import shlex
+import statistics
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from navstack.executor import ExecutorSpec, fan_out
 from sims import benchmark as bm
+
+if TYPE_CHECKING:
+    from benchmarks.suite import Row
 
 
 def _noop(shared, item):
@@ -141,6 +146,53 @@ def main(argv: list[str] | None = None) -> int:
     if ray is not None:
         ray.shutdown()
     return 0
+
+
+def suite(*, repeats: int, quick: bool) -> list[Row]:
+    """Suite rows (only with ``--only executor``): tasks/s of one batch on a local pool of 2
+    and on local Ray with 2 CPUs (when installed) against one process, median of ``repeats``
+    batches each; quick: 2 small worlds, 1 pair each, else the script's 6 worlds, 2 pairs."""
+    from benchmarks.suite import Row
+
+    worlds = bm.parse_worlds(
+        "bathroom:200,bedroom:200"
+        if quick
+        else "bathroom:200,bathroom:300,bedroom:200,bedroom:300,kitchen:300,office:300"
+    )
+    pairs = 1 if quick else 2
+    specs = [
+        ("1 process", ExecutorSpec(kind="local", workers=1)),
+        ("local pool, 2 workers", ExecutorSpec(kind="local", workers=2)),
+    ]
+    try:
+        import ray
+    except ImportError:
+        ray = None
+    else:
+        specs.append(("Ray, local, 2 CPUs", ExecutorSpec(kind="ray", workers=2)))
+    rates = {}
+    try:
+        for name, spec in specs:
+            walls = [_batch(spec, worlds, pairs)[0] for _ in range(max(1, repeats))]
+            rates[name] = len(worlds) / statistics.median(walls)
+    finally:
+        if ray is not None and ray.is_initialized():
+            ray.shutdown()
+    what = f"{len(worlds)} benchmark tasks, {pairs} pair(s) each"
+    base = rates["1 process"]
+    return [
+        Row(
+            benchmark="executor",
+            measure=f"{name}, {what}",
+            value=rate,
+            unit="tasks/s",
+            baseline="1 process",
+            baseline_value=base,
+            better="higher",
+        )
+        for name, rate in rates.items()
+        if name != "1 process"
+    ]
 
 
 if __name__ == "__main__":

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +21,11 @@ from sims.laser import Laser
 from sims.physics import Simulator
 from sims.robot import LaserSpec
 from sims.world import Item, World
+
+if TYPE_CHECKING:
+    from benchmarks.suite import Row
+
+TARGET_MS = 5.0
 
 
 def dense_room(seed: int = 0, n_items: int = 45) -> World:
@@ -70,7 +77,18 @@ def per_scan_ms(laser: Laser, sim: Simulator, poses: list, repeats: int) -> floa
     return 1e3 * float(np.median(times))
 
 
-def bench(name: str, world: World, repeats: int = 5) -> None:
+@dataclass
+class LaserTimes:
+    """Median ms per scan of the numpy ray cast and of the pymunk loop in one world."""
+
+    visible_parts: int
+    beams: int
+    numpy_ms: float
+    pymunk_ms: float
+
+
+def measure(world: World, repeats: int = 5) -> LaserTimes:
+    """Both ray casts on the same 40 collision-free random poses (seeded), ``repeats`` times."""
     sim = Simulator(world=world)
     rng = np.random.default_rng(0)
     poses = []
@@ -83,18 +101,53 @@ def bench(name: str, world: World, repeats: int = 5) -> None:
     slow = per_scan_ms(
         Laser(spec=spec, rng=np.random.default_rng(1), method="pymunk"), sim, poses, repeats
     )
+    return LaserTimes(len(sim.visible_parts), spec.num_beams, fast, slow)
+
+
+def bench(name: str, world: World, repeats: int = 5) -> None:
+    t = measure(world, repeats)
     print(
-        f"{name:<22} visible parts {len(sim.visible_parts):>4}  beams {spec.num_beams}  "
-        f"numpy {fast:6.3f} ms/scan  pymunk loop {slow:6.3f} ms/scan  "
-        f"speed-up x{slow / fast:5.1f}  target <= 5 ms: {'ok' if fast <= 5.0 else 'MISSED'}"
+        f"{name:<22} visible parts {t.visible_parts:>4}  beams {t.beams}  "
+        f"numpy {t.numpy_ms:6.3f} ms/scan  pymunk loop {t.pymunk_ms:6.3f} ms/scan  "
+        f"speed-up x{t.pymunk_ms / t.numpy_ms:5.1f}  "
+        f"target <= {TARGET_MS:g} ms: {'ok' if t.numpy_ms <= TARGET_MS else 'MISSED'}"
     )
 
 
-def main() -> None:
+def worlds() -> list[tuple[str, World]]:
+    """The two rooms the benchmark scans: the generated office and the dense hand-built room."""
     from sims.worlds import generate_world
 
-    bench("generate_world office 0", generate_world("office", 0))
-    bench("dense hand-built room", dense_room())
+    return [
+        ("generate_world office 0", generate_world("office", 0)),
+        ("dense hand-built room", dense_room()),
+    ]
+
+
+def suite(*, repeats: int, quick: bool) -> list[Row]:
+    """Suite rows: ms per scan (median over 40 poses x ``repeats``) against the pymunk loop."""
+    from benchmarks.suite import Row, Target
+
+    rows = []
+    for name, world in worlds():
+        t = measure(world, repeats)
+        rows.append(
+            Row(
+                benchmark="laser",
+                measure=f"{t.beams}-beam scan, {name} ({t.visible_parts} visible parts)",
+                value=t.numpy_ms,
+                unit="ms",
+                baseline="pymunk segment_query_first loop",
+                baseline_value=t.pymunk_ms,
+                target=Target("<=", TARGET_MS),
+            )
+        )
+    return rows
+
+
+def main() -> None:
+    for name, world in worlds():
+        bench(name, world)
 
 
 if __name__ == "__main__":

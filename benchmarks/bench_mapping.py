@@ -22,8 +22,10 @@ for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUME
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import statistics  # noqa: E402
 import time  # noqa: E402
 from contextlib import contextmanager  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -34,6 +36,9 @@ from sims.mapping import CountingMap, ExplorationParams, exploration_poses, expl
 from sims.physics import Simulator  # noqa: E402
 from sims.robot import RobotSpec  # noqa: E402
 from sims.world import World  # noqa: E402
+
+if TYPE_CHECKING:
+    from benchmarks.suite import Row
 
 TARGET_S = 10.0
 SIZE_M = 10.0
@@ -89,6 +94,35 @@ def scans_only(world: World, seed: int) -> tuple[float, float, int]:
         )
     t_int = time.perf_counter() - t0
     return t_scan, t_int, len(poses)
+
+
+def suite(*, repeats: int, quick: bool) -> list[Row]:
+    """Suite rows: ``explore_world`` end to end against the laser scans alone on the same
+    poses, both pinned to one core, medians of ``repeats`` runs (quick: 1)."""
+    from benchmarks.suite import Row, Target, one_core
+
+    world = ten_by_ten_office(0)
+    maps, scans = [], []
+    n = 0
+    with one_core():
+        for _ in range(max(1, repeats)):
+            t0 = time.perf_counter()
+            grid = explore_world(world, seed=0)
+            maps.append(time.perf_counter() - t0)
+            t_scan, _t_int, n = scans_only(world, seed=0)
+            scans.append(t_scan)
+            assert grid.meta["exploration_poses"] == n
+    return [
+        Row(
+            benchmark="mapping",
+            measure=f"explore_world, {SIZE_M:g} x {SIZE_M:g} m office, one core ({n} scans)",
+            value=statistics.median(maps),
+            unit="s",
+            baseline="laser scans alone, same poses",
+            baseline_value=statistics.median(scans),
+            target=Target("<=", TARGET_S),
+        )
+    ]
 
 
 def main() -> None:

@@ -22,7 +22,9 @@ import math  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
 
 import numpy as np  # noqa: E402
 from scipy import ndimage, sparse  # noqa: E402
@@ -31,11 +33,15 @@ from scipy.sparse import csgraph  # noqa: E402
 from navstack.grid import GridInfo  # noqa: E402
 from navstack.planning.dijkstra import DijkstraPlanner, PlannerParams  # noqa: E402
 
+if TYPE_CHECKING:
+    from benchmarks.suite import Row
+
 MAP = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "aws_bookstore" / "map.yaml"
 if not MAP.exists():
     MAP = Path("/work/shared/maps/aws_bookstore/map.yaml")
 INSCRIBED, INFLATION, K = 0.275, 0.55, 10.0
 MULT = 2.0
+TARGET_MS = 100.0
 
 
 def load_costmap() -> tuple[np.ndarray, GridInfo]:
@@ -192,55 +198,101 @@ def median_ms(fn: Callable[[], object], repeats: int) -> float:
     return 1e3 * statistics.median(times)
 
 
-def bench_pair(
-    costs: np.ndarray, info: GridInfo, s: tuple[int, int], g: tuple[int, int], repeats: int
-) -> None:
-    """Time every method on one start/goal pair and print the table (ratios vs baseline)."""
+BASELINE = "baseline csgraph coo+dijkstra"
+
+
+@dataclass
+class PairResult:
+    """Median ms per method on one start/goal pair (``BASELINE`` among them), checked equal."""
+
+    ok: bool
+    summary: str
+    ms: dict[str, float]
+
+
+def measure_pair(
+    costs: np.ndarray,
+    info: GridInfo,
+    s: tuple[int, int],
+    g: tuple[int, int],
+    *,
+    repeats: int,
+    extra_baselines: bool = True,
+) -> PairResult:
+    """Time the planner and the baselines on one pair after checking they find the same cost;
+    ``extra_baselines`` adds the csgraph A* and one pure-Python A* run."""
     raw = DijkstraPlanner(params=PlannerParams(smooth_path=False))
     smooth = DijkstraPlanner()
     sxy, gxy = info.cell_to_world(np.array([s, g]))
     raw.plan((costs, info), sxy, gxy)  # warm the topology cache
     res = smooth.plan((costs, info), sxy, gxy)
     ref = baseline_dijkstra(costs, s, g)
-    rows: list[tuple[str, float]] = []
+    ms: dict[str, float] = {}
     if res.ok:
         assert math.isclose(res.cost / info.resolution, ref, rel_tol=1e-9), (res.cost, ref)
         assert math.isclose(csgraph_astar(costs, s, g), ref, rel_tol=1e-6)
         length = float(np.hypot(*np.diff(res.path, axis=0).T).sum())
-        print(f"\n{s} -> {g}: path {length:.2f} m, cost {res.cost:.2f}, expanded {res.expanded}")
-        rows.append(
-            (
-                "DijkstraPlanner.plan (raw)",
-                median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats),
-            )
+        summary = f"{s} -> {g}: path {length:.2f} m, cost {res.cost:.2f}, expanded {res.expanded}"
+        ms["DijkstraPlanner.plan (raw)"] = median_ms(
+            lambda: raw.plan((costs, info), sxy, gxy), repeats
         )
-        rows.append(
-            (
-                "DijkstraPlanner.plan (smoothed)",
-                median_ms(lambda: smooth.plan((costs, info), sxy, gxy), repeats),
-            )
+        ms["DijkstraPlanner.plan (smoothed)"] = median_ms(
+            lambda: smooth.plan((costs, info), sxy, gxy), repeats
         )
     else:
         assert res.reason == "no_path" and math.isinf(ref), (res.reason, ref)
-        print(f"\n{s} -> {g}: unreachable goal, reason {res.reason!r}")
-        rows.append(
-            ("DijkstraPlanner.plan", median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats))
-        )
-    t_base = median_ms(lambda: baseline_dijkstra(costs, s, g), repeats)
-    rows.append(("baseline csgraph coo+dijkstra", t_base))
-    if res.ok:
-        rows.append(
-            (
-                "csgraph A* (octile, limit x2)",
-                median_ms(lambda: csgraph_astar(costs, s, g), repeats),
+        summary = f"{s} -> {g}: unreachable goal, reason {res.reason!r}"
+        ms["DijkstraPlanner.plan"] = median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats)
+    ms[BASELINE] = median_ms(lambda: baseline_dijkstra(costs, s, g), repeats)
+    if extra_baselines:
+        if res.ok:
+            ms["csgraph A* (octile, limit x2)"] = median_ms(
+                lambda: csgraph_astar(costs, s, g), repeats
             )
-        )
-    t0 = time.perf_counter()
-    py = python_astar(costs, s, g)
-    rows.append(("pure-Python heapq A* (1 run)", 1e3 * (time.perf_counter() - t0)))
-    assert math.isclose(py, ref, rel_tol=1e-9) or (math.isinf(py) and math.isinf(ref))
-    for name, ms in rows:
+        t0 = time.perf_counter()
+        py = python_astar(costs, s, g)
+        ms["pure-Python heapq A* (1 run)"] = 1e3 * (time.perf_counter() - t0)
+        assert math.isclose(py, ref, rel_tol=1e-9) or (math.isinf(py) and math.isinf(ref))
+    return PairResult(ok=bool(res.ok), summary=summary, ms=ms)
+
+
+def bench_pair(
+    costs: np.ndarray, info: GridInfo, s: tuple[int, int], g: tuple[int, int], repeats: int
+) -> None:
+    """Time every method on one start/goal pair and print the table (ratios vs baseline)."""
+    res = measure_pair(costs, info, s, g, repeats=repeats)
+    print(f"\n{res.summary}")
+    t_base = res.ms[BASELINE]
+    for name, ms in res.ms.items():
         print(f"  {name:32s} {ms:8.1f} ms   baseline / this = {t_base / ms:5.2f}")
+
+
+def suite(*, repeats: int, quick: bool) -> list[Row]:
+    """Suite rows: every far-corner pair, the planner (raw, smoothed) against the from-scratch
+    csgraph Dijkstra, each the median of 5 (quick) or 10 plans per repeat."""
+    from benchmarks.suite import Row, Target
+
+    costs, info = load_costmap()
+    calls = max(3, repeats * (5 if quick else 10))
+    rows = []
+    for s, g in far_corners(costs):
+        res = measure_pair(costs, info, s, g, repeats=calls, extra_baselines=False)
+        where = f"{s}->{g}" + ("" if res.ok else " (no path)")
+        for name, ms in res.ms.items():
+            if name == BASELINE:
+                continue
+            rows.append(
+                Row(
+                    benchmark="planner",
+                    measure=f"{name.replace('DijkstraPlanner.', '')}, {MAP.parent.name} {where}",
+                    value=ms,
+                    unit="ms",
+                    baseline="csgraph coo+dijkstra",
+                    baseline_value=res.ms[BASELINE],
+                    target=Target("<=", TARGET_MS),
+                )
+            )
+    return rows
 
 
 def main() -> None:
@@ -251,7 +303,7 @@ def main() -> None:
     print(f"map {MAP.parent.name}: {info.width} x {info.height} cells at {info.resolution} m")
     for s, g in far_corners(costs):
         bench_pair(costs, info, s, g, args.repeats)
-    print(f"\nmedian of {args.repeats} runs each; target <= 100 ms per plan on one core")
+    print(f"\nmedian of {args.repeats} runs each; target <= {TARGET_MS:g} ms per plan on one core")
 
 
 if __name__ == "__main__":

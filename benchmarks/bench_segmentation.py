@@ -18,6 +18,7 @@ import argparse
 import math
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -27,8 +28,12 @@ from navstack.learning.models import build_model, conv_flops
 from navstack.learning.patches import extract_patches
 from navstack.learning.segmentation import orientation_angles, rotated_canvas, segment
 
+if TYPE_CHECKING:
+    from benchmarks.suite import Row
+
 N = 60
 ORIENTATIONS = 8
+PATCH_TARGET_S = 30.0
 
 
 def bench_map(rng: np.random.Generator, size: int = 100) -> np.ndarray:
@@ -90,6 +95,139 @@ def segmentation_flops(model, t: np.ndarray) -> int:
         h, w = rotated_canvas(t, model.input_size, float(phi)).shape
         total += conv_flops(model, h, w)
     return total
+
+
+#: Run in a child process by :func:`bf16_probe`: fp32 and bf16 matmul seconds, then one small
+#: conv under bf16 autocast (the step that hangs where the CPU lacks bf16 support).
+_PROBE = """
+import sys, time, torch
+torch.set_num_threads(int(sys.argv[1]))
+g = torch.Generator().manual_seed(0)
+a, b = torch.randn(512, 512, generator=g), torch.randn(512, 512, generator=g)
+def best(x, y):
+    x @ y
+    ts = []
+    for _ in range(5):
+        t0 = time.perf_counter(); x @ y; ts.append(time.perf_counter() - t0)
+    return min(ts)
+fp32, bf16 = best(a, b), best(a.bfloat16(), b.bfloat16())
+x, w = torch.randn(1, 16, 64, 64, generator=g), torch.randn(32, 16, 5, 5, generator=g)
+with torch.autocast("cpu", dtype=torch.bfloat16):
+    torch.nn.functional.conv2d(x, w)
+print(fp32, bf16)
+"""
+
+
+def bf16_probe(*, threads: int = 2, timeout_s: float = 60.0) -> tuple[bool, str]:
+    """(bf16 worth timing, why): a 512^3 matmul in fp32 and bf16 and a small bf16-autocast
+    conv, in a child process killed after ``timeout_s`` (bf16 can crawl or hang on CPUs
+    without bf16 support, and a hung torch call cannot be interrupted in-process)."""
+    import subprocess
+    import sys
+
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _PROBE, str(threads)],
+            capture_output=True,
+            text=True,
+            timeout=timeout_s,
+            check=False,
+        )
+    except subprocess.TimeoutExpired:
+        return False, f"bf16 probe did not finish in {timeout_s:g} s"
+    if done.returncode != 0:
+        tail = (done.stderr.strip().splitlines() or ["?"])[-1]
+        return False, f"bf16 probe failed: {tail}"
+    fp32, bf16 = (float(v) for v in done.stdout.split()[-2:])
+    if bf16 >= fp32:
+        return False, f"bf16 matmul not faster than fp32 ({bf16 * 1e3:.2f} vs {fp32 * 1e3:.2f} ms)"
+    return True, f"bf16 matmul {fp32 / bf16:.1f}x fp32"
+
+
+def suite(*, repeats: int, quick: bool) -> list[Row]:
+    """Suite rows: the 100 x 100 map at 8 orientations in fp32 against the fp32 matmul floor
+    (its FLOPs at the 2048^3 matmul rate), bf16 against fp32 when :func:`bf16_probe` finds
+    bf16 faster, and extract_patches (20,000 patches quick, else 200,000, scaled to 200,000;
+    median of ``repeats``). Segmentation times: medians of max(3, ``repeats``) calls after a
+    warm-up, 2 torch threads."""
+    from benchmarks.suite import Row, Target, median_seconds, torch_threads
+
+    rows = []
+    threads = 2
+    with torch_threads(threads):
+        rng = np.random.default_rng(0)
+        t = bench_map(rng)
+        model = he_init(build_model("dilated_fcn_lenet", N), rng)
+        flops = segmentation_flops(model, t)
+        floor_s = flops / (matmul_gflops(torch.float32, "cpu") * 1e9)
+        calls = max(3, repeats)
+        fp32 = median_seconds(lambda: segment(model, t, orientations=ORIENTATIONS), calls)
+        what = f"100 x 100 map, {ORIENTATIONS} orientations, n = {N}"
+        rows.append(
+            Row(
+                benchmark="segmentation",
+                measure=f"dilated FCN LeNet fp32, {what} ({flops / 1e9:.1f} GFLOP)",
+                value=1e3 * fp32,
+                unit="ms",
+                baseline="fp32 matmul floor: same FLOPs at 2048^3 matmul speed",
+                baseline_value=1e3 * floor_s,
+            )
+        )
+        ok, why = bf16_probe(threads=threads, timeout_s=30.0 if quick else 60.0)
+        if ok:
+            bf16 = median_seconds(
+                lambda: segment(model, t, orientations=ORIENTATIONS, dtype=torch.bfloat16), calls
+            )
+            diff = np.abs(
+                segment(model, t, orientations=ORIENTATIONS)
+                - segment(model, t, orientations=ORIENTATIONS, dtype=torch.bfloat16)
+            )
+            rows.append(
+                Row(
+                    benchmark="segmentation",
+                    measure=f"dilated FCN LeNet bf16 autocast, {what}",
+                    value=1e3 * bf16,
+                    unit="ms",
+                    baseline="the same in fp32",
+                    baseline_value=1e3 * fp32,
+                    note=why,
+                )
+            )
+            rows.append(
+                Row(
+                    benchmark="segmentation",
+                    measure="bf16 vs fp32, max |probability difference|",
+                    value=float(np.nanmax(diff)),
+                    better=None,
+                )
+            )
+        else:
+            rows.append(
+                Row(
+                    benchmark="segmentation",
+                    measure=f"dilated FCN LeNet bf16 autocast, {what}",
+                    better=None,
+                    note=f"skipped: {why}",
+                )
+            )
+    k = 20_000 if quick else 200_000
+    info = GridInfo(resolution=0.05, width=400, height=300)
+    big = rng.choice([0.0, 0.5, 1.0], size=info.shape).astype(np.float32)
+    poses = np.column_stack(
+        [rng.uniform(0, 20, k), rng.uniform(0, 15, k), rng.uniform(-math.pi, math.pi, k)]
+    )
+    sec = median_seconds(lambda: extract_patches(big, info, poses, N), repeats, warmup=False)
+    rows.append(
+        Row(
+            benchmark="segmentation",
+            measure=f"extract_patches {N} x {N}, 200,000 patches (scaled from {k:,})",
+            value=sec * 200_000 / k,
+            unit="s",
+            better=None,
+            target=Target("<=", PATCH_TARGET_S),
+        )
+    )
+    return rows
 
 
 def main() -> None:
