@@ -1,0 +1,139 @@
+"""experiments/table1.py, fig5.py, fig8.py and run_all.py: tiny smoke runs of the paper's
+Table I, Fig. 5 and Fig. 8/9, and their bad-argument errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory) -> Path:
+    """One run_all --smoke of the three training experiments (they share a cache)."""
+    root = tmp_path_factory.mktemp("paper")
+    code = _load("run_all").main(
+        [
+            "--smoke",
+            "--only",
+            "table1",
+            "fig5",
+            "fig8",
+            "--work",
+            str(root / "work"),
+            "--results",
+            str(root / "results"),
+        ]
+    )
+    assert code == 0
+    return root / "results"
+
+
+def test_table1_has_the_papers_rows_beside_ours(smoke: Path) -> None:
+    doc = json.loads((smoke / "table1.json").read_text())
+    methods = [r["method"] for r in doc["rows"]]
+    assert methods[:4] == [
+        "occupancy only",
+        "LeNet + patch classification",
+        "FCN LeNet + bilinear upsample",
+        "dilated FCN LeNet",
+    ]
+    by = {r["method"]: r for r in doc["rows"]}
+    for r in doc["rows"]:
+        assert 0.0 <= r["ap"] <= 1.0 and 0.0 <= r["precision"] <= 1.0
+    # one window at a time is the slow way to run the same network over a map
+    assert by["LeNet + patch classification"]["seconds"] > by["dilated FCN LeNet"]["seconds"]
+    assert doc["paper"]["dilated FCN LeNet"]["ap"] == pytest.approx(55.66)
+    md = (smoke / "table1.md").read_text()
+    assert "| dilated FCN LeNet |" in md and "55.66" in md
+    assert "python experiments/table1.py --smoke" in md
+
+
+def test_fig5_scores_known_and_unknown_rooms_per_receptive_field(smoke: Path) -> None:
+    doc = json.loads((smoke / "fig5.json").read_text())
+    assert [r["n"] for r in doc["rows"]] == [16, 20]
+    for r in doc["rows"]:
+        assert len(r["known_ap_folds"]) == 3
+        assert 0.0 < r["unknown_ap"] <= 1.0 and 0.0 < r["val_map_ap"] <= 1.0
+    assert 0.0 < doc["occupancy"]["unknown_ap"] <= 1.0
+    assert "best receptive field" in doc["verdict"]
+    assert (smoke / "fig5.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig8_integrates_bumps_both_ways(smoke: Path) -> None:
+    doc = json.loads((smoke / "fig8.json").read_text())
+    assert [r["bumps"] for r in doc["retrained"]] == [0, 2, 4]
+    (curve,) = doc["online"].values()
+    assert [r["bumps"] for r in curve] == [0, 2, 4]
+    assert curve[0] == doc["retrained"][0]  # both start from the same network
+    # integrating bumps changes the network: retrained and fine-tuned maps differ from the start
+    assert doc["retrained"][-1]["ap"] != doc["retrained"][0]["ap"]
+    assert curve[-1]["ap"] != curve[0]["ap"]
+    assert len(doc["bump_indices"]) == 4
+    for name in ("fig8.png", "fig9.png"):
+        assert (smoke / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fig8_refuses_bad_arguments(tmp_path: Path, capsys) -> None:
+    mod = _load("fig8")
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--world", "office", "--work", str(tmp_path)])
+    assert e.value.code == 2 and "CATEGORY:SEED" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--bumps", "10", "--counts", "0", "20", "--work", str(tmp_path)])
+    assert e.value.code == 2 and "--counts" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing collected or trained before the error
+
+
+def test_distill_ships_a_calibrated_student_and_reuses_it(tmp_path: Path, capsys) -> None:
+    mod = _load("distill")
+    argv = [
+        "--smoke",
+        "--work",
+        str(tmp_path / "w"),
+        "--results",
+        str(tmp_path / "r"),
+        "--out",
+        str(tmp_path / "student"),
+    ]
+    assert mod.main(argv) == 0
+    doc = json.loads((tmp_path / "r" / "distill.json").read_text())
+    assert set(doc["rows"]) == {"teacher", "student"} and doc["speedup"] > 0
+    for r in doc["rows"].values():
+        assert 0.0 < r["layer_ap"] <= 1.0 and 0.0 <= r["hidden_recall"] <= 1.0
+    from navstack.learning.checkpoint import load_checkpoint
+
+    _, cfg = load_checkpoint(tmp_path / "student")
+    assert cfg.model_type == "student" and cfg.calibration is not None
+    capsys.readouterr()
+    assert mod.main(argv) == 0  # same settings: evaluated again, not distilled again
+    assert "distilled with these settings before" in capsys.readouterr().out
+
+
+def test_bump_scores_bands_a_benchmarks_bumps_by_what_the_layer_said(tmp_path: Path) -> None:
+    from sims.worlds import generate_world
+
+    world = generate_world("bathroom", 300)
+    wall = [0.0, world.height / 2]  # on the map's wall: the layer scores it above every guess
+    floor = list(world.free_point)  # the open floor the generator keeps free
+    folder = tmp_path / "tasks" / "learned"
+    folder.mkdir(parents=True)
+    recs = [{"collision_points": [wall, floor]}, {"collision_points": []}]
+    (folder / "bathroom_300.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\n")
+    assert _load("bump_scores").main(["--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "bump_scores_learned.json").read_text())
+    assert doc["bumps"] == 2 and doc["bands"]["lethal"] == 1
+    assert doc["bands"]["unpredicted"] + doc["bands"]["graded"] == 1
+    with pytest.raises(SystemExit, match="no task files"):
+        _load("bump_scores").main(["--out", str(tmp_path), "--config", "bumper"])
