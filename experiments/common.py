@@ -192,10 +192,23 @@ def map_seconds(model, crop: np.ndarray, repeats: int) -> float:
 
 
 def write_results(results: Path, stem: str, doc: dict, lines: list[str]) -> None:
-    """``stem``.json (the numbers) and ``stem``.md (the table) under ``results``."""
+    """``stem``.json (the numbers), ``stem``.md (the table) and, when ``doc["rows"]`` is a
+    list of flat records, ``stem``.csv under ``results``."""
+    import csv
+
     results.mkdir(parents=True, exist_ok=True)
     (results / f"{stem}.json").write_text(json.dumps(doc, indent=1) + "\n")
     (results / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    rows = doc.get("rows")
+    if isinstance(rows, list) and rows and all(isinstance(r, dict) for r in rows):
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        with open(results / f"{stem}.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=keys)
+            w.writeheader()
+            for r in rows:
+                w.writerow(
+                    {k: json.dumps(v) if isinstance(v, (list, dict)) else v for k, v in r.items()}
+                )
 
 
 def pct(v: float | None) -> str:

@@ -5,7 +5,8 @@
 
 The robot, trained in simulation, is moved to the new-environment office (``--world``, in no
 training split: ``office:300``) and collects ``--bumps`` (40) collision examples by driving
-into its furniture (the collection drives: teleport, drive straight until a bump). Then, as
+into its furniture (the collection drives: teleport, drive straight until a bump; bumps on
+walls are not counted, only those more than 8 cm from every wall). Then, as
 in the paper (Sec. IV-E), the first 0, 10, 20, 30 and 40 bumps are added ``--copies`` (100)
 times to the training set and the network is retrained from scratch; and, as navstack's
 learned layer does with ``online: true``, the network is fine-tuned after every bump on the
@@ -40,12 +41,30 @@ def _world(text: str) -> tuple[str, int]:
     return cat, int(seed)
 
 
-def as_experience(ds, upto: int, world: str) -> list:
-    """The first ``upto`` examples of ``ds`` as the robot's experience records."""
+def furniture_bumps(ds, world, clearance: float = 0.08) -> np.ndarray:
+    """Indices of the bumps of ``ds`` that hit furniture: impact points more than
+    ``clearance`` metres from every wall (the paper drove its robot into the furniture)."""
+    import scipy.ndimage as ndi
+
+    from sims.geometry import rasterize
+
+    grid = ds.maps[ds.names[0]]
+    info = grid.info
+    walls = rasterize(list(world.walls), info)
+    dist = ndi.distance_transform_edt(~walls) * info.resolution
+    bumps = np.flatnonzero(ds.labels == 1)
+    cells = info.world_to_cell(ds.poses[bumps, :2])
+    r = np.clip(cells[:, 0], 0, info.shape[0] - 1)
+    c = np.clip(cells[:, 1], 0, info.shape[1] - 1)
+    return bumps[dist[r, c] > clearance]
+
+
+def as_experience(ds, indices: np.ndarray, world: str) -> list:
+    """The examples ``indices`` of ``ds`` as the robot's experience records."""
     from navstack.experience import CollisionExample
 
     out = []
-    for (x, y, th), label in zip(ds.poses[:upto], ds.labels[:upto], strict=True):
+    for (x, y, th), label in zip(ds.poses[indices], ds.labels[indices], strict=True):
         d = (math.cos(th), math.sin(th))
         out.append(
             CollisionExample(
@@ -90,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     office = common.collected(
         work,
         "new",
-        25 * bumps,
+        50 * bumps,
         worlds=[args.world],
         seed=1,
         approach_free=scale.approach_free,
@@ -98,10 +117,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     name = office.names[0]
     grid, truth = office.maps[name], office.truths[name]
-    positives = np.flatnonzero(office.labels == 1)
+    from sims.worlds import generate_world
+
+    positives = furniture_bumps(office, generate_world(*args.world))
     if len(positives) < bumps:
-        raise SystemExit(f"fig8: {name} gave only {len(positives)} bumps; lower --bumps")
+        raise SystemExit(f"fig8: {name} gave only {len(positives)} furniture bumps; lower --bumps")
     bump_at = positives[:bumps]
+    # the robot's experience: its collision-free driving and the furniture bumps, in order
+    experience = np.flatnonzero(office.labels == 0)
+    experience = np.sort(np.concatenate([experience, bump_at]))
     res = float(cfg.resolution)
 
     def scores(model) -> dict:
@@ -118,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
             model, _, _ = common.trained(
                 work,
                 data,
-                f"{train_key}+{name}:{args.world}:{k}x{copies}",
+                f"{train_key}+{name}:{args.world}:{len(office)}:"
+                f"{common.key(bumps=bump_at[:k].tolist())}x{copies}",
                 params,
                 label=f"fig8_k{k}",
             )
@@ -136,14 +161,18 @@ def main(argv: list[str] | None = None) -> int:
         curve = [{"bumps": 0, **scores(model)}] if 0 in counts else []
         current = model
         for i in range(1, max(counts) + 1):
-            seen = as_experience(office, int(bump_at[i - 1]) + 1, name)
+            seen = as_experience(office, experience[experience <= bump_at[i - 1]], name)
             current = fine_tune(current, seen, grid, OnlineParams(resolution=mres))
             if i in counts:
                 curve.append({"bumps": i, **scores(current)})
                 print(f"online from {label}, {i} bumps: {curve[-1]}", flush=True)
         online[label] = curve
 
+    rows = [{"method": "retrained", **r} for r in retrained]
+    rows += [{"method": f"online from {k}", **r} for k, curve in online.items() for r in curve]
+    rows.append({"method": "occupancy only", "bumps": None, **occupancy})
     doc = {
+        "rows": rows,
         "world": f"{args.world[0]}:{args.world[1]}",
         "occupancy": occupancy,
         "retrained": retrained,

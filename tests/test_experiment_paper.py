@@ -55,6 +55,7 @@ def test_table1_has_the_papers_rows_beside_ours(smoke: Path) -> None:
     # one window at a time is the slow way to run the same network over a map
     assert by["LeNet + patch classification"]["seconds"] > by["dilated FCN LeNet"]["seconds"]
     assert doc["paper"]["dilated FCN LeNet"]["ap"] == pytest.approx(55.66)
+    assert (smoke / "table1.csv").read_text().startswith("method,precision,recall,ap,seconds")
     md = (smoke / "table1.md").read_text()
     assert "| dilated FCN LeNet |" in md and "55.66" in md
     assert "python experiments/table1.py --smoke" in md
@@ -81,6 +82,7 @@ def test_fig8_integrates_bumps_both_ways(smoke: Path) -> None:
     assert doc["retrained"][-1]["ap"] != doc["retrained"][0]["ap"]
     assert curve[-1]["ap"] != curve[0]["ap"]
     assert len(doc["bump_indices"]) == 4
+    assert "online from" in (smoke / "fig8.csv").read_text()
     for name in ("fig8.png", "fig9.png"):
         assert (smoke / name).read_bytes()[:4] == b"\x89PNG"
 
@@ -137,3 +139,22 @@ def test_bump_scores_bands_a_benchmarks_bumps_by_what_the_layer_said(tmp_path: P
     assert doc["bands"]["unpredicted"] + doc["bands"]["graded"] == 1
     with pytest.raises(SystemExit, match="no task files"):
         _load("bump_scores").main(["--out", str(tmp_path), "--config", "bumper"])
+
+
+def test_table1_adds_the_papers_checkpoint_when_given_one(smoke: Path, tmp_path: Path) -> None:
+    from navstack.layers.learned import BUNDLED_MODEL
+
+    work = smoke.parent / "work"  # the smoke run's cache: nothing is trained again
+    argv = [
+        "--smoke",
+        "--work",
+        str(work),
+        "--results",
+        str(tmp_path),
+        "--paper-checkpoint",
+        str(BUNDLED_MODEL),
+    ]
+    assert _load("table1").main(argv) == 0
+    doc = json.loads((tmp_path / "table1.json").read_text())
+    assert doc["rows"][-1]["method"] == "paper's published checkpoint"
+    assert 0.0 < doc["rows"][-1]["ap"] <= 1.0
