@@ -49,14 +49,14 @@ def main(argv: list[str] | None = None) -> int:
     from navstack.config import load_config
     from navstack.layers.learned import LearnedLayer
     from navstack.navigator import Navigator
+    from sims.demo import drive_scenario
     from sims.render import draw_map, extent
-    from sims.scenario import load_scenario, resolve_map, resolve_world, run_once, scenario_seeds
+    from sims.scenario import load_scenario, resolve_map, resolve_world
 
     spec, base = load_scenario(args.scenario)
     world = resolve_world(spec.world, base)
     robot = spec.robot
     occupancy = resolve_map(spec.map, world, robot, base)
-    seed = scenario_seeds(spec.seed, 1)[1][0]
     runs = {}
     scores = None
     for name, path in (("occupancy map", args.baseline), ("learned layer", args.config)):
@@ -67,17 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         if learned:
             scores = (learned[0].scores, learned[0].params.threshold)
         planner_nav.close()
-        rec, nav = run_once(
-            world=world,
-            occupancy=occupancy,
-            config=config,
-            robot=robot,
-            start=spec.start,
-            goal=spec.goal,
-            seed=seed,
-            time_limit=spec.time_limit,
-            control_rate=spec.control_rate,
-        )
+        rec, nav = drive_scenario(spec, world, occupancy, config)
         nav.close()
         runs[name] = (Path(path), plan, rec)
 

@@ -45,14 +45,14 @@ def example_scores(model, ds, bf16: bool) -> np.ndarray:
 
 def occupancy_scores(ds) -> np.ndarray:
     """(N,) the map's trinary value at each example's cell (occupancy only)."""
+    from navstack.grid import sample_grid
+    from navstack.learning.patches import UNKNOWN
+
     out = np.empty(len(ds), dtype=np.float32)
     for w, name in enumerate(ds.names):
         sel = np.flatnonzero(ds.world == w)
-        grid = ds.maps[name]
-        cells = grid.info.world_to_cell(ds.poses[sel, :2])
-        r = np.clip(cells[:, 0], 0, grid.info.shape[0] - 1)
-        c = np.clip(cells[:, 1], 0, grid.info.shape[1] - 1)
-        out[sel] = ds.trinary(name)[r, c]
+        info = ds.maps[name].info
+        out[sel] = sample_grid(ds.trinary(name), info, ds.poses[sel, :2], outside=UNKNOWN)
     return out
 
 

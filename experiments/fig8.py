@@ -46,6 +46,7 @@ def furniture_bumps(ds, world, clearance: float = 0.08) -> np.ndarray:
     ``clearance`` metres from every wall (the paper drove its robot into the furniture)."""
     import scipy.ndimage as ndi
 
+    from navstack.grid import sample_grid
     from sims.geometry import rasterize
 
     grid = ds.maps[ds.names[0]]
@@ -53,10 +54,7 @@ def furniture_bumps(ds, world, clearance: float = 0.08) -> np.ndarray:
     walls = rasterize(list(world.walls), info)
     dist = ndi.distance_transform_edt(~walls) * info.resolution
     bumps = np.flatnonzero(ds.labels == 1)
-    cells = info.world_to_cell(ds.poses[bumps, :2])
-    r = np.clip(cells[:, 0], 0, info.shape[0] - 1)
-    c = np.clip(cells[:, 1], 0, info.shape[1] - 1)
-    return bumps[dist[r, c] > clearance]
+    return bumps[sample_grid(dist, info, ds.poses[bumps, :2], outside=0.0) > clearance]
 
 
 def as_experience(ds, indices: np.ndarray, world: str) -> list:

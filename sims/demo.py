@@ -42,19 +42,7 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     results = {}
     for path in configs:
-        config = load_config(path)
-        rec, nav = run_once(
-            world=world,
-            occupancy=occupancy,
-            config=config,
-            robot=robot,
-            start=spec.start,
-            goal=spec.goal,
-            seed=scenario_seeds(spec.seed, 1)[1][0],
-            run=0,
-            time_limit=spec.time_limit,
-            control_rate=spec.control_rate,
-        )
+        rec, nav = drive_scenario(spec, world, occupancy, load_config(path))
         learned = [layer for layer in nav.costmap.layers if isinstance(layer, LearnedLayer)]
         probs = learned[0].scores if learned else None
         nav.close()
@@ -69,6 +57,23 @@ def run_demo(
     render_demo(world, occupancy, results, out / "fig1_demo.png", robot)
     print(f"wrote {out / 'fig1_demo.png'}")
     return {name: rec for name, (rec, _) in results.items()}
+
+
+def drive_scenario(spec, world, occupancy, config):
+    """(record, open navigator) of the scenario's first run (its start, goal and first seed)
+    with ``config``, with no memory; ``close()`` the navigator."""
+    return run_once(
+        world=world,
+        occupancy=occupancy,
+        config=config,
+        robot=spec.robot,
+        start=spec.start,
+        goal=spec.goal,
+        seed=scenario_seeds(spec.seed, 1)[1][0],
+        run=0,
+        time_limit=spec.time_limit,
+        control_rate=spec.control_rate,
+    )
 
 
 def render_demo(world, occupancy, results: dict, path: Path, robot: RobotSpec) -> None:
