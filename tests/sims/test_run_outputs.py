@@ -232,26 +232,46 @@ def test_runs_jsonl_is_strict_json(setup):
 def test_kill_9_at_random_points_then_resume_gives_the_uninterrupted_files(setup, tmp_path):
     """The CLI in a subprocess, killed with SIGKILL at random moments; after each kill the
     store and runs.jsonl are prefixes of the uninterrupted files, and the last resume leaves
-    exactly them."""
+    exactly them. The moments are fractions of an uninterrupted CLI run timed here, so a fast
+    machine cannot finish the set before the first kill."""
     scen, ref = setup
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "navstack.cli", "run", str(scen), "--out", str(out)]
-    cmd += ["--quiet", "--resume"]
     env = {**os.environ, "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}
+
+    def cmd(folder: Path) -> list[str]:
+        return [sys.executable, "-m", "navstack.cli", "run", str(scen), "--out", str(folder),
+                "--quiet", "--resume"]  # fmt: skip
+
+    t0 = time.monotonic()
+    whole = subprocess.run(cmd(tmp_path / "whole"), env=env, capture_output=True, text=True)
+    duration = time.monotonic() - t0
+    assert whole.returncode == 0, whole.stderr
+    assert_same_files(tmp_path / "whole", ref)
     rng = random.Random(12)
     kills = 0
-    for _ in range(4):
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        time.sleep(rng.uniform(0.8, 3.0))
+    for _attempt in range(8):
+        proc = subprocess.Popen(
+            cmd(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+        )
+        time.sleep(duration * rng.uniform(0.35, 0.85))
         if proc.poll() is not None:
-            break
+            _, err = proc.communicate()
+            assert proc.returncode == 0, err.decode()
+            if kills:
+                break
+            shutil.rmtree(out)  # finished before the first kill: start again, kill sooner
+            duration *= 0.7
+            continue
         proc.send_signal(signal.SIGKILL)
         proc.wait()
+        proc.stderr.close()
         kills += 1
         for name in ("experience.jsonl", "runs.jsonl"):
             if (out / name).exists():
                 assert (ref / name).read_bytes().startswith((out / name).read_bytes()), name
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+        if kills == 4:
+            break
+    done = subprocess.run(cmd(out), env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert kills >= 1
     assert_same_files(out, ref)
