@@ -1,10 +1,21 @@
-"""Global planner speed on the 384 x 384 aws_bookstore map, between far free corners.
+"""Global planner speed on real maps between far free corners, against a C++ A*.
 
-Prints the median wall time of ``DijkstraPlanner.plan`` (raw and smoothed) and, measured in the
-same run on the same grid, of baselines: a plain ``scipy.sparse.csgraph.dijkstra`` whose graph
-is built from scratch with ``coo_matrix`` on every call, the same csgraph search in A* form
-(octile potential, growing limit), and one run of a pure-Python heapq A*. All find the same
-optimal cost, which the script checks. Target: <= 100 ms per plan on one core.
+On the 384 x 384 aws_bookstore map, prints the median wall time of ``DijkstraPlanner.plan``
+(raw and smoothed) and, measured in the same run on the same grid, of baselines: a plain
+``scipy.sparse.csgraph.dijkstra`` whose graph is built from scratch with ``coo_matrix`` on
+every call, the same csgraph search in A* form (octile potential, growing limit), and one run
+of a pure-Python heapq A*. All find the same optimal cost, which the script checks. Target:
+<= 100 ms per plan on one core.
+
+On aws_bookstore and the 1235 x 1200 uos_rilo map, it also times the raw plan against
+``pyastar2d`` (a C++ A*; benchmark-only, ``pip install -e '.[bench]'``), interleaved call by
+call, fed navstack's per-cell multiplier ``1 + m * cost / 252`` (inf on obstacles) from the
+same uint8 costs, the conversion included in its time. pyastar2d prices a diagonal step like a
+straight one, so its path is not optimal under navstack's costs; both paths are priced under
+navstack's model (step length x multiplier of the entered cell) and the cost ratio reported.
+pyastar2d runs 4-connected and with ``allow_diagonal``; the time row compares with the faster
+of the two, the cost row with the cheaper path. Targets: <= 2x pyastar2d's time (ratio >= 0.5),
+and a path no costlier (ratio >= 1). Without pyastar2d those rows are skipped, with a note.
 
     python benchmarks/bench_planner.py [--repeats N]
 """
@@ -17,6 +28,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import heapq  # noqa: E402
 import math  # noqa: E402
 import statistics  # noqa: E402
@@ -36,19 +48,25 @@ from navstack.planning.dijkstra import DijkstraPlanner, PlannerParams  # noqa: E
 if TYPE_CHECKING:
     from benchmarks.suite import Row
 
-MAP = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "aws_bookstore" / "map.yaml"
-if not MAP.exists():
-    MAP = Path("/work/shared/maps/aws_bookstore/map.yaml")
+_MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
+if not _MAPS_DIR.exists():
+    _MAPS_DIR = Path("/work/shared/maps")
+MAP = _MAPS_DIR / "aws_bookstore" / "map.yaml"
+#: Maps of the pyastar2d comparison (real ROS map_server maps, see shared/maps/PROVENANCE.md).
+ASTAR_MAPS = (MAP, _MAPS_DIR / "uos_rilo" / "rilo.yaml")
 INSCRIBED, INFLATION, K = 0.275, 0.55, 10.0
 MULT = 2.0
 TARGET_MS = 100.0
+#: navstack's raw plan within this factor of pyastar2d's time (the row's ratio >= 1 / this).
+TARGET_VS_PYASTAR = 2.0
+PYASTAR_MISSING = "pyastar2d not installed (pip install -e '.[bench]'): its rows skipped"
 
 
-def load_costmap() -> tuple[np.ndarray, GridInfo]:
-    """Bookstore costs: occupied 254, inflated costmap_2d style, unknown 255 where not inflated."""
+def load_costmap(map_yaml: Path = MAP) -> tuple[np.ndarray, GridInfo]:
+    """Map costs: occupied 254, inflated costmap_2d style, unknown 255 where not inflated."""
     from navstack.mapio import load_map
 
-    grid = load_map(MAP)
+    grid = load_map(map_yaml)
     info, occ, unknown = grid.info, grid.occupied, grid.unknown
     d = ndimage.distance_transform_edt(~occ) * info.resolution
     infl = np.where(d <= INFLATION, 252.0 * np.exp(-K * (d - INSCRIBED)), 0.0)
@@ -267,9 +285,131 @@ def bench_pair(
         print(f"  {name:32s} {ms:8.1f} ms   baseline / this = {t_base / ms:5.2f}")
 
 
+def path_cost(weights: np.ndarray, cells: np.ndarray) -> float:
+    """Travel cost (in cells) of an (M, 2) [row, col] 8-connected cell path under navstack's
+    model: the sum of step length x the entered cell's ``weights`` (inf through obstacles)."""
+    steps = np.diff(cells, axis=0)
+    if len(steps) and np.abs(steps).max() > 1:
+        raise ValueError("not an 8-connected cell path")
+    return float((np.hypot(steps[:, 0], steps[:, 1]) * weights[cells[1:, 0], cells[1:, 1]]).sum())
+
+
+def pyastar2d_module():
+    """The ``pyastar2d`` module, or None when it is not installed (a benchmark-only extra)."""
+    try:
+        import pyastar2d
+    except ImportError:
+        return None
+    return pyastar2d
+
+
+@dataclass
+class AstarComparison:
+    """navstack's raw plan beside pyastar2d (4- and 8-connected) on one pair: median ms of
+    interleaved calls, and each path's travel cost (m) under navstack's cost model."""
+
+    where: str
+    ms: dict[str, float]
+    cost: dict[str, float]
+
+    def fastest(self) -> str:
+        return min((k for k in self.ms if k != NAVSTACK), key=self.ms.__getitem__)
+
+    def cheapest(self) -> str:
+        return min((k for k in self.cost if k != NAVSTACK), key=self.cost.__getitem__)
+
+
+NAVSTACK = "navstack plan (raw)"
+PYASTAR = {"pyastar2d 4-connected": False, "pyastar2d allow_diagonal": True}
+
+
+def compare_pyastar(
+    pyastar2d,
+    costs: np.ndarray,
+    info: GridInfo,
+    s: tuple[int, int],
+    g: tuple[int, int],
+    *,
+    repeats: int,
+) -> AstarComparison:
+    """Time navstack's raw plan and pyastar2d (from the same uint8 costs, weight conversion
+    included) call by call in turn; price every path with navstack's cell weights."""
+    raw = DijkstraPlanner(params=PlannerParams(smooth_path=False))
+    sxy, gxy = info.cell_to_world(np.array([s, g]))
+    weights = raw.cell_weights(costs)
+
+    def navstack() -> np.ndarray:
+        return info.world_to_cell(raw.plan((costs, info), sxy, gxy).raw_path)
+
+    def pyastar(diagonal: bool) -> Callable[[], np.ndarray]:
+        def run() -> np.ndarray:
+            w32 = raw.cell_weights(costs).astype(np.float32)
+            return pyastar2d.astar_path(w32, s, g, allow_diagonal=diagonal)
+
+        return run
+
+    calls = {NAVSTACK: navstack} | {name: pyastar(d) for name, d in PYASTAR.items()}
+    cost: dict[str, float] = {}
+    for name, fn in calls.items():  # warm-up, and the paths to price
+        cells = fn()
+        if cells is None or len(cells) == 0:
+            raise RuntimeError(f"{name}: no path {s} -> {g}")
+        if tuple(cells[0]) != s or tuple(cells[-1]) != g:
+            raise RuntimeError(f"{name}: path does not run {s} -> {g}")
+        cost[name] = path_cost(weights, np.asarray(cells, dtype=np.int64)) * info.resolution
+    res = raw.plan((costs, info), sxy, gxy)
+    assert math.isclose(cost[NAVSTACK], res.cost, rel_tol=1e-9), (cost[NAVSTACK], res.cost)
+    times: dict[str, list[float]] = {name: [] for name in calls}
+    for _ in range(repeats):
+        for name, fn in calls.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    ms = {name: 1e3 * statistics.median(t) for name, t in times.items()}
+    return AstarComparison(where=f"{s}->{g}", ms=ms, cost=cost)
+
+
+def astar_rows(pyastar2d, map_yaml: Path, *, repeats: int) -> list[Row]:
+    """Two suite rows per far-corner pair of ``map_yaml``: time against the faster pyastar2d
+    variant (target ratio >= 1/2) and path cost against the cheaper one (target ratio >= 1)."""
+    from benchmarks.suite import Row, Target
+
+    costs, info = load_costmap(map_yaml)
+    rows = []
+    name = map_yaml.parent.name
+    for s, g in far_corners(costs)[:2]:
+        cmp = compare_pyastar(pyastar2d, costs, info, s, g, repeats=repeats)
+        fast, cheap = cmp.fastest(), cmp.cheapest()
+        rows.append(
+            Row(
+                benchmark="planner",
+                measure=f"plan (raw) vs C++ A*, {name} {cmp.where}",
+                value=cmp.ms[NAVSTACK],
+                unit="ms",
+                baseline=fast + " (from costs)",
+                baseline_value=cmp.ms[fast],
+                target=Target(">=", 1.0 / TARGET_VS_PYASTAR, on="ratio"),
+            )
+        )
+        rows.append(
+            Row(
+                benchmark="planner",
+                measure=f"path cost under navstack's model vs C++ A*, {name} {cmp.where}",
+                value=cmp.cost[NAVSTACK],
+                unit="m weighted",
+                baseline=cheap,
+                baseline_value=cmp.cost[cheap],
+                target=Target(">=", 1.0, on="ratio"),
+            )
+        )
+    return rows
+
+
 def suite(*, repeats: int, quick: bool) -> list[Row]:
-    """Suite rows: every far-corner pair, the planner (raw, smoothed) against the from-scratch
-    csgraph Dijkstra, each the median of 5 (quick) or 10 plans per repeat."""
+    """Suite rows: every far-corner pair of aws_bookstore, the planner (raw, smoothed) against
+    the from-scratch csgraph Dijkstra, each the median of 5 (quick) or 10 plans per repeat;
+    then, when pyastar2d is installed, the two far-corner pairs of each of ``ASTAR_MAPS``
+    against it (time and path cost, median of 3 (quick) or 10 interleaved calls per repeat)."""
     from benchmarks.suite import Row, Target
 
     costs, info = load_costmap()
@@ -292,6 +432,13 @@ def suite(*, repeats: int, quick: bool) -> list[Row]:
                     target=Target("<=", TARGET_MS),
                 )
             )
+    pyastar2d = pyastar2d_module()
+    if pyastar2d is None:
+        print(f"planner: {PYASTAR_MISSING}")
+        rows[0] = dataclasses.replace(rows[0], note=PYASTAR_MISSING)
+        return rows
+    for map_yaml in ASTAR_MAPS:
+        rows += astar_rows(pyastar2d, map_yaml, repeats=max(3, repeats * (3 if quick else 10)))
     return rows
 
 
@@ -304,6 +451,31 @@ def main() -> None:
     for s, g in far_corners(costs):
         bench_pair(costs, info, s, g, args.repeats)
     print(f"\nmedian of {args.repeats} runs each; target <= {TARGET_MS:g} ms per plan on one core")
+    pyastar2d = pyastar2d_module()
+    if pyastar2d is None:
+        print(f"\n{PYASTAR_MISSING}")
+        return
+    print(
+        f"\nagainst pyastar2d (C++ A*, from the same uint8 costs), median of {args.repeats} "
+        f"interleaved calls; cost = travel cost (m) under navstack's model"
+    )
+    for map_yaml in ASTAR_MAPS:
+        c, i = load_costmap(map_yaml)
+        print(f"\nmap {map_yaml.parent.name}: {i.width} x {i.height} cells at {i.resolution} m")
+        for s, g in far_corners(c)[:2]:
+            cmp = compare_pyastar(pyastar2d, c, i, s, g, repeats=args.repeats)
+            print(f"  {cmp.where}")
+            for name in cmp.ms:
+                t, cost = cmp.ms[name], cmp.cost[name]
+                rel_t, rel_c = t / cmp.ms[NAVSTACK], cost / cmp.cost[NAVSTACK]
+                print(
+                    f"    {name:26s} {t:8.1f} ms  cost {cost:8.2f} m"
+                    f"   this / navstack: time {rel_t:5.2f}, cost {rel_c:.4f}"
+                )
+    print(
+        f"\ntargets: navstack <= {TARGET_VS_PYASTAR:g}x the faster pyastar2d's time, "
+        "its path no costlier than the cheaper pyastar2d's"
+    )
 
 
 if __name__ == "__main__":
