@@ -48,6 +48,7 @@ DEFAULT_SET = (
     "segmentation",
     "closed_loop",
     "incremental",
+    "cli",
 )
 #: Only with ``--only``: the soak takes long, the executor scaling starts Ray.
 OPTIONAL_SET = ("soak", "executor")
@@ -62,6 +63,7 @@ MODULES = {
     "incremental": "bench_incremental",
     "soak": "bench_soak",
     "executor": "bench_executor",
+    "cli": "bench_cli",
 }
 
 RATIO_NOTE = (

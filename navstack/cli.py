@@ -248,10 +248,7 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     import numpy as np
 
     from navstack.grid import OccupancyGrid
-    from navstack.layers.learned import BUNDLED_MODEL
-    from navstack.learning.checkpoint import load_checkpoint
-    from navstack.learning.scoring import layer_scores
-    from navstack.learning.segcache import segment_cached
+    from navstack.learning import BUNDLED_MODEL, segcache
     from navstack.mapio import load_map, save_map
 
     out = Path(args.out)
@@ -268,14 +265,28 @@ def _cmd_segment(args: argparse.Namespace) -> int:
                 f"{args.map}: --out {args.out} would overwrite the input map ({path}); "
                 "choose another --out"
             )
-    model, cfg = load_checkpoint(args.model or BUNDLED_MODEL)
-    probs = segment_cached(
-        grid, model, cfg.resolution, orientations=args.orientations, disk=args.cache
+    checkpoint = args.model or BUNDLED_MODEL
+    # a map segmented before is answered from the disk cache: no torch, no network
+    key = (
+        segcache.output_key(grid, checkpoint, orientations=args.orientations, raw=args.raw)
+        if args.cache
+        else None
     )
-    if args.raw:
-        scores = probs.astype(np.float32)
-    else:
-        scores = layer_scores(probs, grid.trinary(), cfg.calibration)
+    scores = None if key is None else segcache.read_output(grid, key)
+    if scores is None:
+        from navstack.learning.checkpoint import load_checkpoint
+        from navstack.learning.scoring import layer_scores
+
+        model, cfg = load_checkpoint(checkpoint)
+        probs = segcache.segment_cached(
+            grid, model, cfg.resolution, orientations=args.orientations, disk=args.cache
+        )
+        if args.raw:
+            scores = probs.astype(np.float32)
+        else:
+            scores = layer_scores(probs, grid.trinary(), cfg.calibration)
+        if key is not None:
+            segcache.write_output(grid, key, scores)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_map(
         OccupancyGrid(info=grid.info, data=scores, occupied_thresh=1.0, free_thresh=0.0),

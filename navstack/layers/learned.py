@@ -45,15 +45,13 @@ from navstack.errors import FieldError
 from navstack.experience import CollisionExample
 from navstack.geometry import Pose, disc_cells
 from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
+from navstack.learning import BUNDLED_MODEL
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import OCCUPIED_FLOOR, layer_scores
 from navstack.limits import MAX_ONLINE_STEPS, MAX_ORIENTATIONS, check_finite_fields
 
 if TYPE_CHECKING:
     import torch
-
-#: The model shipped with navstack (trained on the training split; see its MODEL_CARD.md).
-BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "data" / "models" / "dilated_fcn_lenet_60"
 
 
 @dataclass(frozen=True)

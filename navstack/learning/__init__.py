@@ -19,7 +19,16 @@ need it); the first use of a torch-backed name does.
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 from typing import Any
+
+#: A checkpoint folder's files (:mod:`~navstack.learning.checkpoint`), named here so that
+#: code that only looks at the files (the segmentation cache) need not import torch.
+CONFIG_FILE = "config.yml"
+WEIGHTS_FILE = "model.pkl"
+#: The model shipped with navstack (trained on the training split; see its MODEL_CARD.md):
+#: the learned layer's and ``navstack segment``'s default.
+BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "data" / "models" / "dilated_fcn_lenet_60"
 
 _LAZY = {
     "MODEL_TYPES": "navstack.learning.models",

@@ -32,6 +32,7 @@ import yaml
 
 from navstack.errors import CheckpointError, ConfigError
 from navstack.fileio import atomic_write, make_dir
+from navstack.learning import CONFIG_FILE, WEIGHTS_FILE
 from navstack.learning.calibration import Calibration
 from navstack.learning.models import (
     MODEL_TYPES,
@@ -44,8 +45,6 @@ from navstack.learning.models import (
 from navstack.limits import MAX_WEIGHTS_BYTES, MAX_YAML_BYTES, quote
 from navstack.schema import YamlProblem, load_yaml, read_text_file
 
-CONFIG_FILE = "config.yml"
-WEIGHTS_FILE = "model.pkl"
 DEFAULT_RESOLUTION = 0.05
 #: Metres per cell a model may claim: 1 mm to 10 m.
 RESOLUTION_RANGE = (1e-3, 10.0)

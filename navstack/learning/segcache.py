@@ -8,6 +8,10 @@ that drives one map many times, a navigator rebuilt per run). On disk, a map loa
 process starts from them. A cache file that cannot be read, or does not match, is recomputed
 and replaced; a folder that cannot be written is simply not cached in. Pass ``disk=False``
 (``cache: false`` in the layer, ``navstack segment --no-cache``) to keep off the disk.
+
+``navstack segment`` also keeps its finished scores there, keyed by the map and the
+checkpoint's files rather than its loaded weights (:func:`output_key`): a map segmented before
+is answered without importing torch or loading the network.
 """
 
 from __future__ import annotations
@@ -114,6 +118,52 @@ def _write(path: Path, probs: np.ndarray) -> None:
     except OSError as e:
         log.debug("%s: segmentation not cached (%s)", path, e)
         tmp.unlink(missing_ok=True)
+
+
+def checkpoint_digest(directory: str | Path) -> str | None:
+    """Digest of a checkpoint folder's files (config and weights) as bytes, without loading
+    them; None when they cannot be read (the caller then loads the checkpoint and reports)."""
+    from navstack.learning import CONFIG_FILE, WEIGHTS_FILE
+
+    h = hashlib.sha1()
+    try:
+        for name in (CONFIG_FILE, WEIGHTS_FILE):
+            with open(Path(directory) / name, "rb") as f:
+                h.update(name.encode())
+                h.update(hashlib.file_digest(f, "sha1").digest())
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def output_key(
+    grid: OccupancyGrid, checkpoint: str | Path, *, orientations: int, raw: bool
+) -> str | None:
+    """The key of ``navstack segment``'s scores of ``grid`` (None: checkpoint unreadable)."""
+    model = checkpoint_digest(checkpoint)
+    if model is None:
+        return None
+    parts = (
+        "segment-output/1",
+        map_fingerprint(grid.trinary(), grid.info),
+        model,
+        str(int(orientations)),
+        "raw" if raw else "calibrated",
+    )
+    return "s" + hashlib.sha1("|".join(parts).encode()).hexdigest()[:20]
+
+
+def read_output(grid: OccupancyGrid, key: str) -> np.ndarray | None:
+    """Scores cached under ``key`` for ``grid`` (None: not there or not valid)."""
+    path = disk_path(grid, key)
+    return None if path is None else _read(path, grid.info.shape)
+
+
+def write_output(grid: OccupancyGrid, key: str, scores: np.ndarray) -> None:
+    """Keep ``scores`` under ``key`` beside ``grid``'s file (quietly not, if unwritable)."""
+    path = disk_path(grid, key)
+    if path is not None:
+        _write(path, np.asarray(scores, dtype=np.float32))
 
 
 def segment_cached(

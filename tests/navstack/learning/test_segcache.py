@@ -64,7 +64,15 @@ def counted(monkeypatch) -> list[int]:
 
 
 def _cache_files(map_file: Path) -> list[Path]:
-    return sorted((map_file.parent / segcache.CACHE_DIR).glob("*.npy"))
+    """The cached segmentations (network probabilities) beside ``map_file``."""
+    files = (map_file.parent / segcache.CACHE_DIR).glob("*.npy")
+    return sorted(f for f in files if not f.suffixes[-2].startswith(".s"))
+
+
+def _output_files(map_file: Path) -> list[Path]:
+    """The cached finished scores of ``navstack segment`` beside ``map_file``."""
+    files = (map_file.parent / segcache.CACHE_DIR).glob("*.npy")
+    return sorted(f for f in files if f.suffixes[-2].startswith(".s"))
 
 
 def test_a_map_file_is_segmented_once_then_read_from_beside_it(map_file, counted):
@@ -156,7 +164,71 @@ def test_navstack_segment_reuses_the_cache_and_no_cache_keeps_off_disk(map_file,
     segcache.clear_memory()
     assert main([*base, "--out", str(tmp_path / "c.yaml"), "--raw"]) == 0
     assert counted[0] == 2 and len(_cache_files(map_file)) == 1
+    assert len(_output_files(map_file)) == 2  # calibrated and raw scores apart
     a, b = np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy")
     np.testing.assert_array_equal(a, b)
     c = np.load(tmp_path / "c.npy")
     assert not np.array_equal(np.nan_to_num(c), np.nan_to_num(b))  # raw: not fused
+
+
+def _checkpoint(tmp_path: Path, seed: int = 0) -> Path:
+    model = _model(seed)
+    return save_checkpoint(tmp_path / "ckpt", model, ModelConfig.of_model(model, resolution=0.05))
+
+
+def test_a_map_segmented_before_is_answered_without_torch_with_the_same_files(map_file, tmp_path):
+    """The second `navstack segment` of a map reads the finished scores beside it: torch is
+    never imported, and every output file has the first run's bytes."""
+    import subprocess
+    import sys
+
+    ckpt = _checkpoint(tmp_path)
+    code = (
+        "import sys; from navstack.cli import main; "
+        f"rc = main(['segment', {str(map_file)!r}, '--model', {str(ckpt)!r}, "
+        "'--out', sys.argv[1]]); print(rc, 'torch' in sys.modules)"
+    )
+    outs = []
+    for name in ("first", "second"):
+        out = tmp_path / f"{name}.yaml"
+        done = subprocess.run(
+            [sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=120
+        )
+        assert done.returncode == 0, done.stderr
+        outs.append((out, done.stdout.split()[-2:]))
+    assert outs[0][1] == ["0", "True"]  # segmented: the network ran
+    assert outs[1][1] == ["0", "False"]  # answered from the cache: no torch
+    for suffix in (".npy", ".png"):
+        first = outs[0][0].with_suffix(suffix).read_bytes()
+        assert outs[1][0].with_suffix(suffix).read_bytes() == first, suffix
+
+
+def test_new_weights_in_the_same_checkpoint_folder_are_segmented_again(map_file, counted, tmp_path):
+    base = ["segment", str(map_file), "--model", str(_checkpoint(tmp_path, 0))]
+    assert main([*base, "--out", str(tmp_path / "a.yaml")]) == 0
+    segcache.clear_memory()
+    _checkpoint(tmp_path, 1)  # same folder, other weights
+    assert main([*base, "--out", str(tmp_path / "b.yaml")]) == 0
+    assert counted[0] == 2
+    a, b = np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy")
+    assert not np.array_equal(np.nan_to_num(a), np.nan_to_num(b))
+
+
+def test_a_damaged_cached_output_is_recomputed_and_replaced(map_file, counted, tmp_path, caplog):
+    base = ["segment", str(map_file), "--model", str(_checkpoint(tmp_path))]
+    assert main([*base, "--out", str(tmp_path / "a.yaml")]) == 0
+    (out,) = _output_files(map_file)
+    out.write_bytes(b"not numpy")
+    segcache.clear_memory()
+    with caplog.at_level(logging.WARNING, logger="navstack.segcache"):
+        assert main([*base, "--out", str(tmp_path / "b.yaml")]) == 0
+    assert "unreadable cached segmentation" in caplog.text
+    np.testing.assert_array_equal(np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy"))
+    np.testing.assert_array_equal(np.load(out), np.load(tmp_path / "a.npy"))  # replaced
+
+
+def test_an_unreadable_checkpoint_still_gets_the_checkpoint_error(map_file, tmp_path, capsys):
+    rc = main(["segment", str(map_file), "--model", str(tmp_path / "nowhere"), "--out", "x.yaml"])
+    assert rc != 0
+    err = capsys.readouterr().err
+    assert "nowhere" in err and len(err.strip().splitlines()) == 1
