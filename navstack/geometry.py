@@ -31,6 +31,26 @@ def disc_cells(info: GridInfo, xy: Any, radius: float) -> np.ndarray:
     """
     centre = np.asarray(xy, dtype=np.float64).reshape(1, 2)
     reach = math.ceil(radius / info.resolution) + 1
+    res = info.resolution
+    cx, cy = float(centre[0, 0]), float(centre[0, 1])
+    row, col = (cy - info.origin_y) / res, (cx - info.origin_x) / res
+    if info.origin_yaw != 0.0 or not (abs(row) < 2.0**52 and abs(col) < 2.0**52):
+        return _disc_cells_any(info, centre, radius, reach)
+    # An unrotated grid: cell centres are separable, x by column and y by row.
+    k = np.arange(-reach, reach + 1)
+    rows = math.floor(row) + k
+    cols = math.floor(col) + k
+    dx = info.origin_x + (cols + 0.5) * res - cx
+    dy = info.origin_y + (rows + 0.5) * res - cy
+    near = np.hypot(dx[None, :], dy[:, None]) <= radius + 1e-9
+    near[reach, reach] = True
+    near &= ((rows >= 0) & (rows < info.height))[:, None] & ((cols >= 0) & (cols < info.width))
+    i, j = np.nonzero(near)
+    return np.stack([rows[i], cols[j]], axis=-1)
+
+
+def _disc_cells_any(info: GridInfo, centre: np.ndarray, radius: float, reach: int) -> np.ndarray:
+    """:func:`disc_cells` on any grid (rotated too) for the (1, 2) world point ``centre``."""
     c = info.world_to_cell(centre)[0]
     dr, dc = np.mgrid[-reach : reach + 1, -reach : reach + 1]
     rc = np.stack([c[0] + dr.ravel(), c[1] + dc.ravel()], axis=-1)

@@ -206,6 +206,53 @@ def _sign(x: float, deadband: float) -> int:
     return 0 if abs(x) <= deadband else (1 if x > 0 else -1)
 
 
+def _sample_costs(costs: np.ndarray, info: Any, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(...) world x and y (m) -> (...) uint8 costs of the cells they lie in, LETHAL off the
+    grid: ``sample_grid`` without packing the points into (N, 2) first."""
+    if info.origin_yaw != 0.0 or costs.shape != info.shape:
+        return sample_grid(costs, info, np.stack([x, y], axis=-1), LETHAL_OBSTACLE)
+    col = np.floor((x - info.origin_x) / info.resolution).astype(np.int64)
+    row = np.floor((y - info.origin_y) / info.resolution).astype(np.int64)
+    if (
+        row.size
+        and row.min() >= 0
+        and row.max() < info.height
+        and col.min() >= 0
+        and col.max() < info.width
+    ):  # all on the grid, as rollouts mostly are
+        return costs[row, col]
+    inside = (row >= 0) & (row < info.height) & (col >= 0) & (col < info.width)
+    out = costs.reshape(-1)[np.where(inside, row * info.width + col, 0)]
+    out[~inside] = LETHAL_OBSTACLE
+    return out
+
+
+def _nearest_points(
+    px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(S,) index of the nearest of the (L,) points q to each of the (S,) points p (the first
+    of equals) and (S,) its distance (m): ``argmin`` over ``hypot`` of every pair, with
+    ``hypot`` (slow) evaluated only where the squared distance leaves a choice."""
+    dx = px[:, None] - qx[None, :]
+    dy = py[:, None] - qy[None, :]
+    sq = np.multiply(dx, dx, out=dx)
+    sq += np.multiply(dy, dy, out=dy)
+    nearest = np.argmin(sq, axis=1)
+    # Rounded, hypot and the square root of the square sum differ by a few ulps, so the
+    # hypot minimum lies among the pairs within 1e-12 (relative) of the smallest square sum.
+    lim = sq[np.arange(len(px)), nearest] * (1.0 + 1e-12) + 1e-300
+    if not np.isfinite(lim).all():  # NaN or overflow: hypot everywhere
+        d = np.hypot(px[:, None] - qx[None, :], py[:, None] - qy[None, :])
+        nearest = np.argmin(d, axis=1)
+        return nearest, d[np.arange(len(px)), nearest]
+    tied = np.flatnonzero(np.count_nonzero(sq <= lim[:, None], axis=1) > 1)
+    if len(tied):
+        d = np.hypot(px[tied, None] - qx[None, :], py[tied, None] - qy[None, :])
+        d[sq[tied] > lim[tied, None]] = np.inf
+        nearest[tied] = np.argmin(d, axis=1)
+    return nearest, np.hypot(px - qx[nearest], py - qy[nearest])
+
+
 class DwaController:
     """Dynamic window local planner for a circular differential-drive robot."""
 
@@ -215,6 +262,9 @@ class DwaController:
         self.params = params if params is not None else DwaParams()
         self.robot_radius = float(robot_radius)
         self._disc_cache: tuple[np.ndarray, float, np.ndarray] | None = None
+        #: ((path shape, bytes, resolution), dense, arc, yaws) of the last call: the global
+        #: path changes only on a replan, the controller runs every cycle.
+        self._path_cache: tuple[Any, np.ndarray, np.ndarray, np.ndarray | None] | None = None
         self._vmax = self.params.max_vel_x
         self.reset()
 
@@ -258,13 +308,7 @@ class DwaController:
         if self._goal_latched is not None:
             return self._at_goal(x, y, th, v0, w0, goal_yaw, costs, info)
 
-        dense = densify(path, 0.5 * info.resolution)
-        keep = np.concatenate([[True], np.hypot(*np.diff(dense, axis=0).T) > 1e-9])
-        dense = dense[keep]
-        seg = np.diff(dense, axis=0)
-        arc = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
-        yaws = np.arctan2(seg[:, 1], seg[:, 0]) if len(seg) else np.array([th])
-        yaws = np.concatenate([yaws, yaws[-1:]])
+        dense, arc, yaws = self._densified(path, info.resolution, th)
         i0 = int(np.argmin(np.hypot(dense[:, 0] - x, dense[:, 1] - y)))
         s0 = arc[i0]
         window = (arc >= s0) & (arc <= s0 + p.prune_distance)
@@ -286,8 +330,9 @@ class DwaController:
                     return self._finish(res)
                 self._rotating = False
 
-        vs, ws = self._window(v0, w0)
-        traj = self._rollouts(x, y, th, v0, w0, vs, ws)
+        v_axis, w_axis = self._window_axes(v0, w0)
+        vs, ws = np.repeat(v_axis, len(w_axis)), np.tile(w_axis, len(v_axis))
+        traj = self._rollouts(x, y, th, v0, w0, v_axis, w_axis)
         valid, max_cost = self._check(traj, costs, info)
         n_valid = int(valid.sum())
         if n_valid == 0:
@@ -297,14 +342,13 @@ class DwaController:
 
         if p.follow_forced_crossings:
             near = dense[(arc >= s0) & (arc <= s0 + p.lookahead_distance)]
-            pc = sample_grid(costs, info, near[None, :, :], LETHAL_OBSTACLE)[0]
+            pc = _sample_costs(costs, info, near[:, 0], near[:, 1])
             if np.any(pc == MAX_NON_OBSTACLE):
                 max_cost = np.maximum(max_cost - 1.0, 0.0)
         end = traj[:, -1, :]
-        d = np.hypot(end[:, None, 0] - local[None, :, 0], end[:, None, 1] - local[None, :, 1])
-        nearest = np.argmin(d, axis=1)
+        nearest, near_d = _nearest_points(end[:, 0], end[:, 1], local[:, 0], local[:, 1])
         scores = {
-            "path_dist": p.path_distance_bias * d[np.arange(len(end)), nearest],
+            "path_dist": p.path_distance_bias * near_d,
             "goal_dist": p.goal_distance_bias
             * np.hypot(end[:, 0] - local_goal[0], end[:, 1] - local_goal[1]),
             "obstacle": p.occdist_scale * max_cost,
@@ -333,14 +377,39 @@ class DwaController:
 
     # ------------------------------------------------------------------ pieces
 
+    def _densified(
+        self, path: np.ndarray, resolution: float, th: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(M, 2) ``path`` densified to half a cell (repeated points dropped), (M,) arc length
+        (m) and (M,) direction (rad) of the segment leaving each point (the last repeats the one
+        before; ``th`` for a single point). Kept while the path and the resolution stay."""
+        key = (path.shape, path.tobytes(), resolution)
+        cache = self._path_cache
+        if cache is not None and cache[0] == key:
+            _, dense, arc, yaws = cache
+        else:
+            dense = densify(path, 0.5 * resolution)
+            keep = np.concatenate([[True], np.hypot(*np.diff(dense, axis=0).T) > 1e-9])
+            dense = dense[keep]
+            seg = np.diff(dense, axis=0)
+            arc = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
+            yaws = np.arctan2(seg[:, 1], seg[:, 0]) if len(seg) else None
+            if yaws is not None:
+                yaws = np.concatenate([yaws, yaws[-1:]])
+            self._path_cache = (key, dense, arc, yaws)
+        if yaws is None:
+            yaws = np.array([th, th])
+        return dense, arc, yaws
+
     @staticmethod
     def _point_at(dense: np.ndarray, arc: np.ndarray, s: float) -> np.ndarray:
         """World point at arc length ``s`` along a densified path (clamped to its ends)."""
         s = min(max(s, 0.0), arc[-1])
         return np.array([np.interp(s, arc, dense[:, 0]), np.interp(s, arc, dense[:, 1])])
 
-    def _window(self, v0: float, w0: float) -> tuple[np.ndarray, np.ndarray]:
-        """(S,) target v and omega samples inside the dynamic window of one control period."""
+    def _window_axes(self, v0: float, w0: float) -> tuple[np.ndarray, np.ndarray]:
+        """(V,) target v and (W,) target omega values inside the dynamic window of one control
+        period; the samples are every (v, omega) pair, v-major."""
         p = self.params
         dt = 1.0 / p.controller_frequency
         vmax = max(self._vmax, p.min_vel_x)
@@ -357,35 +426,40 @@ class DwaController:
         brake = max(p.min_vel_x, 0.0)
         if brake < v_lo:
             v = np.concatenate([v, [brake]])
-        vv, ww = np.meshgrid(v, w, indexing="ij")
-        return vv.ravel(), ww.ravel()
+        return v, w
 
     def _rollouts(
-        self, x: float, y: float, th: float, v0: float, w0: float, vs: np.ndarray, ws: np.ndarray
+        self, x: float, y: float, th: float, v0: float, w0: float, v: np.ndarray, w: np.ndarray
     ) -> np.ndarray:
-        """(S, T + 1, 3) poses of unicycle rollouts ramping from (v0, w0) to each target."""
+        """(V * W, T + 1, 3) poses of unicycle rollouts ramping from (v0, w0) to every target
+        pair of (V,) ``v`` and (W,) ``w``, v-major. The speed ramp depends on the v target only,
+        the turn (headings, sines, cosines) on the omega target only: each is computed once."""
         p = self.params
         n = max(round(p.sim_time / p.sim_dt), 1)
         t = p.sim_dt * np.arange(1, n + 1)
-        dv = vs[:, None] - v0
-        v = v0 + np.clip(dv, -p.decel_lim_x * t, p.acc_lim_x * t)
-        w = w0 + np.clip(ws[:, None] - w0, -p.acc_lim_theta * t, p.acc_lim_theta * t)
-        theta = th + np.cumsum(w * p.sim_dt, axis=1)
-        mid = theta - 0.5 * w * p.sim_dt
-        px = x + np.cumsum(v * np.cos(mid) * p.sim_dt, axis=1)
-        py = y + np.cumsum(v * np.sin(mid) * p.sim_dt, axis=1)
-        out = np.empty((len(vs), n + 1, 3))
-        out[:, 0] = (x, y, th)
-        out[:, 1:, 0], out[:, 1:, 1], out[:, 1:, 2] = px, py, theta
-        return out
+        speed = v0 + np.clip(v[:, None] - v0, -p.decel_lim_x * t, p.acc_lim_x * t)  # (V, T)
+        turn = w0 + np.clip(w[:, None] - w0, -p.acc_lim_theta * t, p.acc_lim_theta * t)  # (W, T)
+        theta = th + np.cumsum(turn * p.sim_dt, axis=1)
+        mid = theta - 0.5 * turn * p.sim_dt
+        out = np.empty((len(v), len(w), n + 1, 3))
+        out[:, :, 0] = (x, y, th)
+        step = np.empty((len(v), len(w), n))
+        for k, (trig, start) in enumerate(((np.cos(mid), x), (np.sin(mid), y))):
+            np.multiply(speed[:, None, :], trig, out=step)
+            step *= p.sim_dt
+            np.cumsum(step, axis=2, out=step)
+            step += start
+            out[:, :, 1:, k] = step
+        out[:, :, 1:, 2] = theta
+        return out.reshape(len(v) * len(w), n + 1, 3)
 
     def _check(
         self, traj: np.ndarray, costs: np.ndarray, info: Any
     ) -> tuple[np.ndarray, np.ndarray]:
         """(S,) valid rollouts and (S,) highest normalised cost along each (unknown reads 0)."""
         p = self.params
-        c = sample_grid(costs, info, traj[:, 1:, :2], LETHAL_OBSTACLE)
-        start_cost = int(sample_grid(costs, info, traj[:1, 0, :2], LETHAL_OBSTACLE)[0])
+        c = _sample_costs(costs, info, traj[:, 1:, 0], traj[:, 1:, 1])
+        start_cost = int(_sample_costs(costs, info, traj[:1, 0, 0], traj[:1, 0, 1])[0])
         unknown = c == NO_INFORMATION
         blocked = c == LETHAL_OBSTACLE
         escaping = start_cost == INSCRIBED_INFLATED_OBSTACLE
@@ -400,12 +474,14 @@ class DwaController:
             disc = np.ones(len(rc), dtype=bool)
             disc[inside] = hit[rc[inside, 0], rc[inside, 1]]
             blocked |= disc.reshape(blocked.shape)
-        norm = np.where(unknown, 0.0, np.minimum(c, MAX_NON_OBSTACLE) / MAX_NON_OBSTACLE)
         if escaping:
+            norm = np.where(unknown, 0.0, np.minimum(c, MAX_NON_OBSTACLE) / MAX_NON_OBSTACLE)
             # Leaving inscribed space: score by where the rollout ends, so leaving wins.
             norm = np.where(c >= INSCRIBED_INFLATED_OBSTACLE, 1.0, norm)
             return ~blocked.any(axis=1), norm[:, -1] + norm.max(axis=1)
-        return ~blocked.any(axis=1), norm.max(axis=1)
+        # the highest cost first, normalised once (dividing keeps the order)
+        top = np.where(unknown, 0, np.minimum(c, MAX_NON_OBSTACLE)).max(axis=1)
+        return ~blocked.any(axis=1), top / MAX_NON_OBSTACLE
 
     def _disc_hits(self, costs: np.ndarray, info: Any) -> np.ndarray:
         """(rows, cols) bool: a LETHAL cell centre lies within robot_radius of the cell centre."""
