@@ -89,12 +89,37 @@ def matmul_gflops(dtype: torch.dtype, device: str, size: int = 2048, repeats: in
 
 
 def segmentation_flops(model, t: np.ndarray) -> int:
-    """Conv FLOPs of one segmentation: every orientation's canvas through the network."""
+    """Conv FLOPs of one segmentation as it runs: every orientation's canvas through the
+    network, for a stride-1 network only the row bands that hold the map's cells."""
+    from navstack.costmap import CellWindow
+    from navstack.learning import segmentation as seg
+    from navstack.learning.patches import padded_map
+
+    n = model.input_size
     total = 0
     for phi in orientation_angles(ORIENTATIONS):
-        h, w = rotated_canvas(t, model.input_size, float(phi)).shape
-        total += conv_flops(model, h, w)
+        if int(getattr(model, "output_stride", 1)) != 1:
+            h, w = rotated_canvas(t, n, float(phi)).shape
+            total += conv_flops(model, h, w)
+            continue
+        cv = seg._canvas(padded_map(t), n, float(phi), CellWindow(0, t.shape[0], 0, t.shape[1]))
+        for rows, cols, _, _ in seg._band_tiles(
+            (cv.out_u, cv.out_v), *cv.values.shape, n, seg.DEFAULT_TILE
+        ):
+            total += conv_flops(model, rows.stop - rows.start, cols.stop - cols.start)
     return total
+
+
+def needed_flops(model, t: np.ndarray) -> int:
+    """The work a segmentation cannot avoid: every layer once per output, for each cell of
+    the map and orientation (the issue's floor: 578,556 FLOP per cell and orientation for
+    the n = 60 dilated FCN; no halo, no padding)."""
+    per_output = sum(
+        2 * c.in_channels * c.out_channels * c.kernel_size[0] * c.kernel_size[1]
+        for c in model.modules()
+        if isinstance(c, torch.nn.Conv2d)
+    )
+    return per_output * t.size * ORIENTATIONS
 
 
 #: Run in a child process by :func:`bf16_probe`: fp32 and bf16 matmul seconds, then one small
@@ -159,18 +184,31 @@ def suite(*, repeats: int, quick: bool) -> list[Row]:
         t = bench_map(rng)
         model = he_init(build_model("dilated_fcn_lenet", N), rng)
         flops = segmentation_flops(model, t)
-        floor_s = flops / (matmul_gflops(torch.float32, "cpu") * 1e9)
+        need = needed_flops(model, t)
+        rate = matmul_gflops(torch.float32, "cpu") * 1e9
         calls = max(3, repeats)
         fp32 = median_seconds(lambda: segment(model, t, orientations=ORIENTATIONS), calls)
         what = f"100 x 100 map, {ORIENTATIONS} orientations, n = {N}"
         rows.append(
             Row(
                 benchmark="segmentation",
-                measure=f"dilated FCN LeNet fp32, {what} ({flops / 1e9:.1f} GFLOP)",
+                measure=f"dilated FCN LeNet fp32, {what} (needs {need / 1e9:.1f} GFLOP)",
                 value=1e3 * fp32,
                 unit="ms",
-                baseline="fp32 matmul floor: same FLOPs at 2048^3 matmul speed",
-                baseline_value=1e3 * floor_s,
+                baseline="fp32 floor: the needed FLOPs at 2048^3 matmul speed",
+                baseline_value=1e3 * need / rate,
+                target=Target(">=", 0.833, on="ratio"),
+                note="target: within 1.2x of the floor (ratio >= 1 / 1.2)",
+            )
+        )
+        rows.append(
+            Row(
+                benchmark="segmentation",
+                measure=f"the same, kernels only ({flops / 1e9:.1f} GFLOP computed)",
+                value=1e3 * fp32,
+                unit="ms",
+                baseline="the computed FLOPs at 2048^3 matmul speed",
+                baseline_value=1e3 * flops / rate,
             )
         )
         ok, why = bf16_probe(threads=threads, timeout_s=30.0 if quick else 60.0)

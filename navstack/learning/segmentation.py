@@ -252,10 +252,67 @@ def _tiles(h: int, w: int, n: int, tile: int, stride: int) -> list[tuple[slice, 
     return out
 
 
+#: Band heights tried when a canvas's needed outputs are not a rectangle (the diagonal
+#: headings' diamond): the cheapest cover by row bands, each cropped to its needed columns.
+_BANDS = (4, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+#: Cost model of one band (only its choice depends on it, never a result): output cells
+#: grown by 3 (the dilated FCN's fc2/fc3 footprint, where almost all its work is), input
+#: cells at 1 % of that (conv1 and conv2), and a fixed cost per network call.
+_BAND_HALO, _BAND_INPUT_SHARE, _BAND_CALL = 3, 0.01, 600.0
+
+
+def _band_tiles(
+    needed: tuple[np.ndarray, np.ndarray], h: int, w: int, n: int, tile: int
+) -> list[tuple[slice, slice, int, int]]:
+    """Tiles of an (h, w) canvas of a stride-1 network that compute only the outputs in
+    ``needed`` (rows, cols) and their row bands' column spans, with the band height that
+    costs least; as :func:`_tiles`, each (input rows, input cols, kept rows, kept cols)."""
+    ho = h - n + 1
+    u, v = (np.asarray(a).ravel() for a in needed)
+    lo = np.full(ho, np.iinfo(np.int64).max, dtype=np.int64)
+    hi = np.full(ho, -1, dtype=np.int64)
+    np.minimum.at(lo, u, v)
+    np.maximum.at(hi, u, v)
+    rows_used = np.flatnonzero(hi >= 0)
+    if len(rows_used) == 0:
+        return []
+    first, last = int(rows_used[0]), int(rows_used[-1]) + 1
+
+    def cover(band: int) -> list[tuple[int, int, int, int]]:
+        spans = []
+        for r in range(first, last, band):
+            kr = min(band, last - r)
+            h_lo, h_hi = lo[r : r + kr], hi[r : r + kr]
+            if (h_hi < 0).all():
+                continue
+            q0, q1 = int(h_lo.min()), int(h_hi.max()) + 1
+            for q in range(q0, q1, tile):
+                spans.append((r, kr, q, min(tile, q1 - q)))
+        return spans
+
+    def cost(spans: list[tuple[int, int, int, int]]) -> float:
+        return sum(
+            (kr + _BAND_HALO) * (kq + _BAND_HALO)
+            + _BAND_INPUT_SHARE * (kr + n - 1) * (kq + n - 1)
+            + _BAND_CALL
+            for _, kr, _, kq in spans
+        )
+
+    best = min((cover(b) for b in _BANDS if b <= tile), key=cost)
+    return [(slice(r, r + kr + n - 1), slice(q, q + kq + n - 1), kr, kq) for r, kr, q, kq in best]
+
+
 def _run_canvases(
-    run: _Runner, canvases: list[np.ndarray], *, tile: int, batch_cells: int = BATCH_CELLS
+    run: _Runner,
+    canvases: list[np.ndarray],
+    *,
+    tile: int,
+    batch_cells: int = BATCH_CELLS,
+    needed: list[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> list[np.ndarray]:
-    """FCN collision probabilities of each canvas: (Hc - n + 1, Wc - n + 1) float32 each."""
+    """FCN collision probabilities of each canvas: (Hc - n + 1, Wc - n + 1) float32 each.
+    With ``needed`` (per canvas, the (rows, cols) of the outputs that will be read) a
+    stride-1 network computes only those outputs' row-band spans; the others stay unset."""
     model = run.model
     n = model.input_size
     stride = int(getattr(model, "output_stride", 1))
@@ -264,7 +321,11 @@ def _run_canvases(
     outs = [np.empty((h - n + 1, w - n + 1), dtype=np.float32) for h, w in map(np.shape, canvases)]
     jobs: dict[tuple[int, int], list[tuple[int, slice, slice, int, int]]] = {}
     for ci, cv in enumerate(canvases):
-        for rows, cols, kr, kq in _tiles(*cv.shape, n, tile, stride):
+        if needed is not None and stride == 1:
+            tiles = _band_tiles(needed[ci], *cv.shape, n, tile)
+        else:
+            tiles = _tiles(*cv.shape, n, tile, stride)
+        for rows, cols, kr, kq in tiles:
             shape = (rows.stop - rows.start, cols.stop - cols.start)
             jobs.setdefault(shape, []).append((ci, rows, cols, kr, kq))
     for (h, w), items in jobs.items():
@@ -308,7 +369,12 @@ def segment_orientations(
     padded = padded_map(t)
     n = model.input_size
     canvases = [_canvas(padded, n, float(phi), win) for phi in orientation_angles(orientations)]
-    probs = _run_canvases(run, [cv.values for cv in canvases], tile=tile)
+    probs = _run_canvases(
+        run,
+        [cv.values for cv in canvases],
+        tile=tile,
+        needed=[(cv.out_u, cv.out_v) for cv in canvases],
+    )
     return np.stack([p[cv.out_u, cv.out_v] for p, cv in zip(probs, canvases, strict=True)])
 
 

@@ -268,3 +268,45 @@ def test_orientations_must_be_a_positive_int(orientations):
     model = seeded_model("dilated_fcn_lenet", N)
     with pytest.raises(ValueError, match="orientations"):
         segment(model, random_trinary(10, 10), orientations=orientations)
+
+
+def _full_canvases(model, t, orientations=8, window=None):
+    """The same segmentation computing every output of every canvas (no row bands)."""
+    from navstack.learning import segmentation as seg
+    from navstack.learning.patches import padded_map
+
+    win = seg._check_window(window, t.shape)
+    canvases = [
+        seg._canvas(padded_map(t), model.input_size, float(phi), win)
+        for phi in orientation_angles(orientations)
+    ]
+    run = seg._Runner(model, None, torch.float32)
+    probs = seg._run_canvases(run, [c.values for c in canvases], tile=seg.DEFAULT_TILE)
+    return np.stack([p[c.out_u, c.out_v] for p, c in zip(probs, canvases, strict=True)])
+
+
+@pytest.mark.parametrize("window", [None, CellWindow(5, 31, 3, 40)])
+def test_computing_only_the_needed_outputs_gives_the_full_canvases_result(window):
+    t = room_trinary(44, 47, seed=21)
+    model = seeded_model("dilated_fcn_lenet", N, seed=22, gain=2.0)
+    banded = segment_orientations(model, t, orientations=8, window=window)
+    np.testing.assert_allclose(banded, _full_canvases(model, t, 8, window), atol=1e-6, rtol=0)
+
+
+def test_diagonal_canvases_compute_far_fewer_outputs_than_their_bounding_box():
+    """At 45 degrees a square map's cells form a diamond in the canvas: the row bands cover
+    it with under 80 % of the bounding box's outputs, every needed output inside a band."""
+    from navstack.learning import segmentation as seg
+    from navstack.learning.patches import padded_map
+
+    n = 60
+    t = random_trinary(100, 100, seed=23)
+    cv = seg._canvas(padded_map(t), n, math.pi / 4, CellWindow(0, 100, 0, 100))
+    tiles = seg._band_tiles((cv.out_u, cv.out_v), *cv.values.shape, n, seg.DEFAULT_TILE)
+    covered = np.zeros((cv.values.shape[0] - n + 1, cv.values.shape[1] - n + 1), bool)
+    for rows, cols, kr, kq in tiles:
+        assert rows.stop <= cv.values.shape[0] and cols.stop <= cv.values.shape[1]
+        assert rows.stop - rows.start == kr + n - 1 and cols.stop - cols.start == kq + n - 1
+        covered[rows.start : rows.start + kr, cols.start : cols.start + kq] = True
+    assert covered[cv.out_u, cv.out_v].all()
+    assert covered.sum() < 0.8 * covered.size
