@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 from scipy.ndimage import label as ndi_label
-from scipy.ndimage import maximum_filter
+from scipy.ndimage import maximum_filter1d
 
 from navstack.costmap import (
     FREE_SPACE,
@@ -140,6 +140,29 @@ class LearnedParams:
             raise FieldError("speed_limit", f"must be > 0 or null, got {self.speed_limit}")
 
 
+def disc_maximum(a: np.ndarray, disc: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.maximum_filter(a, footprint=disc, mode="constant")`` for a disc
+    footprint (every row a centred run of cells), exactly and a few times faster: the
+    maximum over the disc's rows of 1-D running maxima, one per distinct row width."""
+    r = disc.shape[0] // 2
+    rows = a.shape[0]
+    padded = np.zeros((rows + 2 * r, *a.shape[1:]), dtype=a.dtype)
+    padded[r : r + rows] = a
+    runs: dict[int, np.ndarray] = {}
+    out = None
+    for dr in range(-r, r + 1):
+        half = int(disc[dr + r].sum()) // 2
+        if half not in runs:
+            runs[half] = (
+                maximum_filter1d(padded, size=2 * half + 1, axis=1, mode="constant")
+                if half
+                else padded
+            )
+        m = runs[half][r + dr : r + dr + rows]
+        out = m.copy() if out is None else np.maximum(out, m, out=out)
+    return out
+
+
 def scores_to_costs(
     scores: np.ndarray,
     threshold: float,
@@ -168,7 +191,7 @@ def scores_to_costs(
     disc = dr**2 + dc**2 <= radius_cells**2 + 1e-9
 
     def spread(a: np.ndarray) -> np.ndarray:  # the highest value within the robot's radius
-        return maximum_filter(a, footprint=disc, mode="constant") if r > 0 else a
+        return disc_maximum(a, disc) if r > 0 else a
 
     cost = np.zeros(scores.shape, dtype=np.float64)
     if graded:

@@ -523,3 +523,22 @@ def test_a_relaxed_layer_takes_a_map_on_a_new_grid():
     free = bigger.trinary() == 0.0
     assert layer.relaxed and layer.costs.shape == bigger.info.shape
     assert (layer.costs[free] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+
+
+def test_disc_maximum_is_scipy_s_maximum_filter_exactly():
+    from scipy.ndimage import maximum_filter
+
+    from navstack.layers.learned import disc_maximum
+
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        radius = float(rng.uniform(0.5, 7.0))
+        r = int(np.floor(radius))
+        dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+        disc = dr**2 + dc**2 <= radius**2 + 1e-9
+        shape = tuple(int(v) for v in rng.integers(1, 30, 2))
+        for a in (rng.normal(size=shape), rng.random(shape) < 0.05):
+            expected = maximum_filter(a, footprint=disc, mode="constant")
+            got = disc_maximum(a, disc)
+            assert got.dtype == expected.dtype
+            np.testing.assert_array_equal(got, expected)
