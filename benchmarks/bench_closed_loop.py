@@ -56,6 +56,8 @@ CONFIGS = {
 #: The suite also drives the learned-collision config (left out of this script's main).
 SUITE_CONFIGS = {**CONFIGS, "learned": ROOT / "configs" / "learned.yaml"}
 TARGET_RTF = 20.0
+#: Issue 10's target for the learned config on one core.
+TARGET_RTF_LEARNED = 50.0
 
 #: Accumulated wall seconds and call counts per instrumented function.
 TIMES: dict[str, float] = defaultdict(float)
@@ -191,7 +193,7 @@ def suite(*, repeats: int, quick: bool) -> list[Row]:
                     baseline=base,
                     baseline_value=base_rtf,
                     better="higher",
-                    target=Target(">=", TARGET_RTF),
+                    target=Target(">=", TARGET_RTF_LEARNED if "learned" in name else TARGET_RTF),
                 )
             )
     rows.append(
