@@ -125,8 +125,25 @@ def _err(path: Path, what: str) -> CheckpointError:
     return CheckpointError(f"{path}: {what}")
 
 
+#: Parsed configs by (path, text): every navigator of a benchmark loads the same checkpoint,
+#: and parsing its YAML is most of the load (a config is frozen; its ``extra`` is not
+#: written to by navstack).
+_CONFIGS: dict[tuple[str, str], ModelConfig] = {}
+
+
 def _read_config(path: Path) -> ModelConfig:
     text = read_text_file(path, "checkpoint config", CheckpointError, MAX_YAML_BYTES)
+    key = (str(path), text)
+    config = _CONFIGS.get(key)
+    if config is None:
+        config = _parse_config(path, text)
+        if len(_CONFIGS) >= 16:
+            _CONFIGS.pop(next(iter(_CONFIGS)))
+        _CONFIGS[key] = config
+    return config
+
+
+def _parse_config(path: Path, text: str) -> ModelConfig:
     try:
         doc = load_yaml(text)  # duplicate keys, alias bombs and deep nesting refused
     except YamlProblem as e:

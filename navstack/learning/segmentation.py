@@ -347,9 +347,11 @@ def segment_orientations(
     device: str | torch.device | None = None,
     dtype: DtypeLike = torch.float32,
     tile: int = DEFAULT_TILE,
+    known_only: bool = False,
 ) -> np.ndarray:
     """(K, h, w) float32 collision probability per orientation k * 360 / K degrees for the
-    cells of ``window`` (the whole map by default), unknown cells not masked.
+    cells of ``window`` (the whole map by default), unknown cells not masked; with
+    ``known_only`` the network skips what only unknown cells need and they are NaN.
 
     Entry ``[k, r, c]`` is the network's output for the pose at cell ``[window.row0 + r,
     window.col0 + c]`` with map-frame heading ``orientation_angles(K)[k]`` (module docstring
@@ -362,20 +364,36 @@ def segment_orientations(
     k = _orientation_count(orientations)
     if k > 1 and getattr(model, "orientation_free", False):  # one pass answers every heading
         one = segment_orientations(
-            model, t, orientations=1, window=win, device=device, dtype=dtype, tile=tile
+            model,
+            t,
+            orientations=1,
+            window=win,
+            device=device,
+            dtype=dtype,
+            tile=tile,
+            known_only=known_only,
         )
         return np.repeat(one, k, axis=0)
     run = _Runner(model, device, dtype)
     padded = padded_map(t)
     n = model.input_size
     canvases = [_canvas(padded, n, float(phi), win) for phi in orientation_angles(orientations)]
+    known = ~_unknown(t[win.slices]) if known_only else None
+    if known is not None and not known.any():
+        return np.full((k, *win.shape), np.nan, dtype=np.float32)
     probs = _run_canvases(
         run,
         [cv.values for cv in canvases],
         tile=tile,
-        needed=[(cv.out_u, cv.out_v) for cv in canvases],
+        needed=[
+            (cv.out_u, cv.out_v) if known is None else (cv.out_u[known], cv.out_v[known])
+            for cv in canvases
+        ],
     )
-    return np.stack([p[cv.out_u, cv.out_v] for p, cv in zip(probs, canvases, strict=True)])
+    out = np.stack([p[cv.out_u, cv.out_v] for p, cv in zip(probs, canvases, strict=True)])
+    if known is not None:
+        out[:, ~known] = np.nan  # never computed
+    return out
 
 
 def _unknown(trinary: np.ndarray) -> np.ndarray:
@@ -433,6 +451,7 @@ def segment_window(
         device=device,
         dtype=dtype,
         tile=tile,
+        known_only=True,
     ).max(axis=0)
     probs[_unknown(t[win.slices])] = np.nan
     return probs
@@ -461,8 +480,15 @@ def segment_map(
     work, work_info = resample_trinary(
         trinary, grid.info, model_resolution, source=grid.meta.get("yaml")
     )
+    same_grid = work_info == grid.info  # then unknown cells are NaN below anyway
     raw = segment_orientations(
-        model, work, orientations=orientations, device=device, dtype=dtype, tile=tile
+        model,
+        work,
+        orientations=orientations,
+        device=device,
+        dtype=dtype,
+        tile=tile,
+        known_only=same_grid,
     ).max(axis=0)
     probs = resample_back(raw, work_info, grid.info)
     probs[_unknown(trinary)] = np.nan

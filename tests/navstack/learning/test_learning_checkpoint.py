@@ -241,3 +241,19 @@ def test_a_bad_resolution_is_a_checkpoint_error(tmp_path):
     _write(tmp_path, _config(resolution=-0.05), {})
     with pytest.raises(CheckpointError, match="'resolution'"):
         load_checkpoint(tmp_path)
+
+
+def test_a_config_edited_between_loads_is_read_again(tmp_path: Path):
+    """Parsed configs are reused while the file's text is the same, never after it changes."""
+    model = seeded_model("dilated_fcn_lenet", 20, seed=3)
+    ckpt = save_checkpoint(tmp_path / "ckpt", model, ModelConfig.of_model(model, resolution=0.05))
+    _, first = load_checkpoint(ckpt)
+    _, again = load_checkpoint(ckpt)
+    assert again.resolution == first.resolution == 0.05
+    path = ckpt / "config.yml"
+    path.write_text(path.read_text().replace("resolution: 0.05", "resolution: 0.1"))
+    _, edited = load_checkpoint(ckpt)
+    assert edited.resolution == 0.1
+    path.write_text(path.read_text().replace("input_size", "input_sise"))
+    with pytest.raises(CheckpointError, match="input_size"):
+        load_checkpoint(ckpt)

@@ -310,3 +310,15 @@ def test_diagonal_canvases_compute_far_fewer_outputs_than_their_bounding_box():
         covered[rows.start : rows.start + kr, cols.start : cols.start + kq] = True
     assert covered[cv.out_u, cv.out_v].all()
     assert covered.sum() < 0.8 * covered.size
+
+
+def test_known_only_skips_unknown_cells_and_keeps_the_known_ones():
+    t = room_trinary(40, 37, seed=24)
+    t[:, :9] = 0.5  # a band the laser never saw
+    model = seeded_model("dilated_fcn_lenet", N, seed=25, gain=2.0)
+    full = segment_orientations(model, t, orientations=8)
+    known = segment_orientations(model, t, orientations=8, known_only=True)
+    unknown = t == 0.5
+    assert np.isnan(known[:, unknown]).all()
+    np.testing.assert_allclose(known[:, ~unknown], full[:, ~unknown], atol=1e-6, rtol=0)
+    np.testing.assert_allclose(segment(model, t), np.where(unknown, np.nan, full.max(0)), atol=1e-6)
