@@ -285,7 +285,11 @@ def _cmd_segment(args: argparse.Namespace) -> int:
             scores = probs.astype(np.float32)
         else:
             scores = layer_scores(probs, grid.trinary(), cfg.calibration)
-        if key is not None:
+        # the checkpoint's files may have changed while they loaded: keep only what they
+        # still say
+        if key is not None and key == segcache.output_key(
+            grid, checkpoint, orientations=args.orientations, raw=args.raw
+        ):
             segcache.write_output(grid, key, scores)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_map(
@@ -372,8 +376,10 @@ def _add_segment(sub) -> None:
         "network's probability, calibrated by the checkpoint, and 1 on the map's occupied "
         "cells (--raw: the network's own probability). Writes OUT.yaml/.png (scale mode), "
         "OUT.npy (float32, NaN = unknown, indexed like the map's grid) and, with --heatmap, "
-        "OUT.heatmap.png. The raw segmentation is cached beside the input map "
-        "(.navstack-cache/; --no-cache: not read or written).",
+        "OUT.heatmap.png. The network's segmentation and the written scores are cached "
+        "beside the input map (.navstack-cache/, keyed by the map, the checkpoint's files, "
+        "the settings and navstack's code): a map segmented before is answered without "
+        "loading the network (--no-cache: not read or written).",
     )
     p.add_argument("map", help="ROS map yaml")
     p.add_argument("--model", help="checkpoint directory (default: the bundled model)")

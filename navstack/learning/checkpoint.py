@@ -12,6 +12,8 @@ naming the file and, for tensors, the tensor.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import difflib
 import io
 import math
@@ -20,6 +22,7 @@ import pickle
 import re
 import shutil
 import tempfile
+import threading
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -126,21 +129,23 @@ def _err(path: Path, what: str) -> CheckpointError:
 
 
 #: Parsed configs by (path, text): every navigator of a benchmark loads the same checkpoint,
-#: and parsing its YAML is most of the load (a config is frozen; its ``extra`` is not
-#: written to by navstack).
+#: and parsing its YAML is most of the load. Each caller gets its own copy of ``extra``.
 _CONFIGS: dict[tuple[str, str], ModelConfig] = {}
+_CONFIGS_LOCK = threading.Lock()
 
 
 def _read_config(path: Path) -> ModelConfig:
     text = read_text_file(path, "checkpoint config", CheckpointError, MAX_YAML_BYTES)
     key = (str(path), text)
-    config = _CONFIGS.get(key)
+    with _CONFIGS_LOCK:
+        config = _CONFIGS.get(key)
     if config is None:
         config = _parse_config(path, text)
-        if len(_CONFIGS) >= 16:
-            _CONFIGS.pop(next(iter(_CONFIGS)))
-        _CONFIGS[key] = config
-    return config
+        with _CONFIGS_LOCK:
+            while len(_CONFIGS) >= 16:
+                _CONFIGS.pop(next(iter(_CONFIGS)))
+            _CONFIGS[key] = config
+    return dataclasses.replace(config, extra=copy.deepcopy(dict(config.extra)))
 
 
 def _parse_config(path: Path, text: str) -> ModelConfig:

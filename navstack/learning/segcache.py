@@ -66,6 +66,7 @@ def cache_key(
 ) -> str:
     """The key of one segmentation: map, weights, resolution, orientations, dtype."""
     parts = (
+        code_digest(),
         map_fingerprint(trinary, info),
         model_fingerprint(model),
         f"{float(model_resolution):.9g}",
@@ -120,19 +121,68 @@ def _write(path: Path, probs: np.ndarray) -> None:
         tmp.unlink(missing_ok=True)
 
 
+#: The modules whose code the cached numbers depend on (segmentation, the layer's scores,
+#: calibration, patches and resampling, checkpoint checks): their source is part of every key,
+#: so an upgrade that changes a number never reads an old cache file.
+_CODE_MODULES = (
+    "segmentation.py",
+    "scoring.py",
+    "calibration.py",
+    "patches.py",
+    "resample.py",
+    "checkpoint.py",
+    "models.py",
+)
+_CODE_DIGEST: list[str] = []
+
+
+def code_digest() -> str:
+    """Digest of navstack's version and the source of :data:`_CODE_MODULES` (read once)."""
+    if not _CODE_DIGEST:
+        import navstack
+
+        h = hashlib.sha1(navstack.__version__.encode())
+        here = Path(__file__).resolve().parent
+        for name in _CODE_MODULES:
+            try:
+                h.update((here / name).read_bytes())
+            except OSError:
+                h.update(b"missing:" + name.encode())
+        _CODE_DIGEST.append(h.hexdigest())
+    return _CODE_DIGEST[0]
+
+
+def _file_sha1(path: Path, limit: int) -> bytes | None:
+    """SHA-1 of a regular file of at most ``limit`` bytes, read in chunks; None otherwise."""
+    try:
+        if not path.is_file() or path.stat().st_size > limit:
+            return None
+        h = hashlib.sha1()
+        with open(path, "rb") as f:
+            while chunk := f.read(1 << 20):
+                h.update(chunk)
+        return h.digest()
+    except OSError:
+        return None
+
+
 def checkpoint_digest(directory: str | Path) -> str | None:
     """Digest of a checkpoint folder's files (config and weights) as bytes, without loading
     them; None when they cannot be read (the caller then loads the checkpoint and reports)."""
     from navstack.learning import CONFIG_FILE, WEIGHTS_FILE
+    from navstack.limits import MAX_WEIGHTS_BYTES, MAX_YAML_BYTES
 
+    root = Path(directory)
+    config = root / CONFIG_FILE
+    if not config.is_file() and (root / "config.yaml").is_file():
+        config = root / "config.yaml"  # as load_checkpoint reads it
     h = hashlib.sha1()
-    try:
-        for name in (CONFIG_FILE, WEIGHTS_FILE):
-            with open(Path(directory) / name, "rb") as f:
-                h.update(name.encode())
-                h.update(hashlib.file_digest(f, "sha1").digest())
-    except OSError:
-        return None
+    for path, limit in ((config, MAX_YAML_BYTES), (root / WEIGHTS_FILE, MAX_WEIGHTS_BYTES)):
+        digest = _file_sha1(path, limit)
+        if digest is None:
+            return None
+        h.update(path.name.encode())
+        h.update(digest)
     return h.hexdigest()
 
 
@@ -145,6 +195,7 @@ def output_key(
         return None
     parts = (
         "segment-output/1",
+        code_digest(),
         map_fingerprint(grid.trinary(), grid.info),
         model,
         str(int(orientations)),

@@ -221,6 +221,8 @@ def _sample_costs(costs: np.ndarray, info: Any, x: np.ndarray, y: np.ndarray) ->
         and col.max() < info.width
     ):  # all on the grid, as rollouts mostly are
         return costs[row, col]
+    if costs.size == 0:
+        return np.full(row.shape, LETHAL_OBSTACLE, dtype=np.uint8)
     inside = (row >= 0) & (row < info.height) & (col >= 0) & (col < info.width)
     out = costs.reshape(-1)[np.where(inside, row * info.width + col, 0)]
     out[~inside] = LETHAL_OBSTACLE
@@ -397,8 +399,8 @@ class DwaController:
             if yaws is not None:
                 yaws = np.concatenate([yaws, yaws[-1:]])
             self._path_cache = (key, dense, arc, yaws)
-        if yaws is None:
-            yaws = np.array([th, th])
+        if yaws is None:  # one distinct point: face it from where the robot is
+            yaws = np.full(len(dense), th)
         return dense, arc, yaws
 
     @staticmethod

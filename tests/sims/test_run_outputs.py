@@ -230,37 +230,38 @@ def test_runs_jsonl_is_strict_json(setup):
 
 
 def test_kill_9_at_random_points_then_resume_gives_the_uninterrupted_files(setup, tmp_path):
-    """The CLI in a subprocess, killed with SIGKILL at random moments; after each kill the
-    store and runs.jsonl are prefixes of the uninterrupted files, and the last resume leaves
-    exactly them. The moments are fractions of an uninterrupted CLI run timed here, so a fast
-    machine cannot finish the set before the first kill."""
+    """The CLI in a subprocess, killed with SIGKILL at random moments while it writes: each
+    kill comes a random 0-0.3 s after this process added to runs.jsonl or to the experience
+    store (one chosen at random), so it lands between or in the writes of later runs, on a
+    fast machine as on a slow one. After each kill the store
+    and runs.jsonl are prefixes of the uninterrupted files, and the last resume leaves exactly
+    them."""
     scen, ref = setup
     out = tmp_path / "out"
     env = {**os.environ, "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "navstack.cli", "run", str(scen), "--out", str(out)]
+    cmd += ["--quiet", "--resume"]
+    watched = [out / "runs.jsonl", out / "experience.jsonl"]
 
-    def cmd(folder: Path) -> list[str]:
-        return [sys.executable, "-m", "navstack.cli", "run", str(scen), "--out", str(folder),
-                "--quiet", "--resume"]  # fmt: skip
+    def sizes() -> list[int]:
+        return [p.stat().st_size if p.exists() else -1 for p in watched]
 
-    t0 = time.monotonic()
-    whole = subprocess.run(cmd(tmp_path / "whole"), env=env, capture_output=True, text=True)
-    duration = time.monotonic() - t0
-    assert whole.returncode == 0, whole.stderr
-    assert_same_files(tmp_path / "whole", ref)
     rng = random.Random(12)
     kills = 0
-    for _attempt in range(8):
-        proc = subprocess.Popen(
-            cmd(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-        )
-        time.sleep(duration * rng.uniform(0.35, 0.85))
+    for _attempt in range(12):
+        which = rng.randrange(len(watched))  # wait for a run's record or an experience
+        before = sizes()[which]
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and sizes()[which] == before and time.monotonic() < deadline:
+            time.sleep(0.01)  # until this process has written it
+        time.sleep(rng.uniform(0.0, 0.3))
         if proc.poll() is not None:
             _, err = proc.communicate()
             assert proc.returncode == 0, err.decode()
             if kills:
                 break
-            shutil.rmtree(out)  # finished before the first kill: start again, kill sooner
-            duration *= 0.7
+            shutil.rmtree(out)  # finished before the first kill: start again
             continue
         proc.send_signal(signal.SIGKILL)
         proc.wait()
@@ -271,7 +272,7 @@ def test_kill_9_at_random_points_then_resume_gives_the_uninterrupted_files(setup
                 assert (ref / name).read_bytes().startswith((out / name).read_bytes()), name
         if kills == 4:
             break
-    done = subprocess.run(cmd(out), env=env, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert kills >= 1
     assert_same_files(out, ref)

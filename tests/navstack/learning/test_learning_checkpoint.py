@@ -248,8 +248,10 @@ def test_a_config_edited_between_loads_is_read_again(tmp_path: Path):
     model = seeded_model("dilated_fcn_lenet", 20, seed=3)
     ckpt = save_checkpoint(tmp_path / "ckpt", model, ModelConfig.of_model(model, resolution=0.05))
     _, first = load_checkpoint(ckpt)
+    first.extra["note"] = "written by a caller"
     _, again = load_checkpoint(ckpt)
     assert again.resolution == first.resolution == 0.05
+    assert "note" not in again.extra  # each load its own extra
     path = ckpt / "config.yml"
     path.write_text(path.read_text().replace("resolution: 0.05", "resolution: 0.1"))
     _, edited = load_checkpoint(ckpt)

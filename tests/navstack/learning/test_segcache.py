@@ -232,3 +232,24 @@ def test_an_unreadable_checkpoint_still_gets_the_checkpoint_error(map_file, tmp_
     assert rc != 0
     err = capsys.readouterr().err
     assert "nowhere" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_output_cache_misses_when_anything_the_scores_depend_on_changes(
+    map_file, counted, tmp_path
+):
+    """Orientations, the map's georeferencing and a config-only edit of the checkpoint (its
+    calibration, say) each make a new key; the same request hits."""
+    ckpt = _checkpoint(tmp_path)
+    grid = load_map(map_file)
+    key = segcache.output_key(grid, ckpt, orientations=8, raw=False)
+    assert key == segcache.output_key(load_map(map_file), ckpt, orientations=8, raw=False)
+    assert key != segcache.output_key(grid, ckpt, orientations=4, raw=False)
+    assert key != segcache.output_key(grid, ckpt, orientations=8, raw=True)
+    moved = map_file.parent / "moved.yaml"
+    moved.write_text(map_file.read_text().replace("origin: [0.5", "origin: [0.75"))
+    assert "origin: [0.75" in moved.read_text()
+    assert key != segcache.output_key(load_map(moved), ckpt, orientations=8, raw=False)
+    config = ckpt / "config.yml"
+    config.write_text(config.read_text() + "note: calibrated again\n")
+    assert key != segcache.output_key(grid, ckpt, orientations=8, raw=False)
+    assert segcache.output_key(grid, tmp_path / "nowhere", orientations=8, raw=False) is None

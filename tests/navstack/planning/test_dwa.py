@@ -198,3 +198,12 @@ def _crossing_drive(follow: bool) -> float:
 def test_the_controller_follows_a_path_through_a_cost_it_must_cross() -> None:
     assert _crossing_drive(True) > 2.0  # through the band and beyond
     assert _crossing_drive(False) < 1.2  # the obstacle critic alone holds it before the band
+
+
+@pytest.mark.parametrize("path", [[[3.0, 2.0]], [[3.0, 2.0], [3.0, 2.0], [3.0, 2.0]]])
+def test_a_one_point_path_away_from_the_robot_drives_towards_it(path) -> None:
+    """A path of one distinct point (the goal alone) is followed, not an IndexError."""
+    costs, info = open_floor()
+    ctl = DwaController(robot_radius=RADIUS)
+    res = ctl.compute((1.0, 2.0, 0.0), (0.0, 0.0), np.array(path), (costs, info))
+    assert res.ok and res.v > 0.0
