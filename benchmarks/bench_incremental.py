@@ -1,14 +1,14 @@
 """Incremental re-segmentation: a 1 x 1 m window of a 400 x 400 map changes.
 
-The learned layer re-segments only the cells whose receptive field touches a changed window
-(``LearnedLayer._segment_changed``): the window grown by
-``navstack.learning.segmentation.influence_radius`` cells, segmented with ``segment_window``,
-which must equal a full pass on those cells. This script changes a 20 x 20-cell (1 x 1 m at
-0.05 m) window in the middle of a 400 x 400 map, times that windowed re-segmentation with the
-bundled network at 8 orientations (fp32) and, as the baseline measured in the same run, a full
-pass over the whole map, and checks the windowed result against the full pass on the same
-cells (NaN where unknown, else within 1e-5). Target (issue 10, item 6): >= 20x faster than a
-full pass.
+The learned layer keeps the per-heading outputs of its map and, when a window changes,
+re-segments for each heading only the outputs whose n x n window reads a changed cell
+(``navstack.learning.segmentation.segment_changed``); the per-cell maximum then moves only
+inside the window grown by ``influence_radius`` cells, and must equal a full pass there.
+This script changes a 20 x 20-cell (1 x 1 m at 0.05 m) window in the middle of a 400 x 400
+map, times that update with the bundled network at 8 orientations (fp32) and, as the
+baseline measured in the same run, a full pass over the whole map, and checks the result
+against the full pass on the grown window (NaN where unknown, else within 1e-5). Target
+(issue 10, item 6): >= 20x faster than a full pass.
 
     python benchmarks/bench_incremental.py [--size 400] [--window 20] [--repeats 3] [--threads 2]
 """
@@ -25,7 +25,12 @@ import numpy as np
 import torch
 
 from navstack.costmap import CellWindow
-from navstack.learning.segmentation import influence_radius, segment, segment_window
+from navstack.learning.segmentation import (
+    influence_radius,
+    segment,
+    segment_changed,
+    segment_orientations,
+)
 
 if TYPE_CHECKING:
     from benchmarks.suite import Row
@@ -78,6 +83,16 @@ def changed_map(
     return t, win
 
 
+def map_before(*, size: int = SIZE, seed: int = 0) -> np.ndarray:
+    """The room of :func:`changed_map` before its change."""
+    try:
+        from benchmarks.bench_segmentation import bench_map
+    except ImportError:  # run as a script: benchmarks/ itself is on sys.path
+        from bench_segmentation import bench_map
+
+    return bench_map(np.random.default_rng(seed), size)
+
+
 def measure(
     model: CollisionNet,
     *,
@@ -91,9 +106,14 @@ def measure(
     full pass (median of ``full_repeats``) on the changed map, and compare them."""
     t, changed = changed_map(size=size, window=window)
     grown = changed.grow(influence_radius(int(model.input_size), orientations), t.shape)
+    # the per-heading outputs of the map before the change, as the learned layer keeps them
+    planes = segment_orientations(
+        model, map_before(size=size), orientations=orientations, known_only=True
+    )
 
     def windowed() -> np.ndarray:
-        return segment_window(model, t, grown, orientations=orientations)
+        win = segment_changed(model, t, changed, planes)
+        return planes[(slice(None), *win.slices)].max(axis=0)
 
     part = windowed()  # warm-up, and the result to check
     full_times = []
@@ -142,8 +162,9 @@ def rows_of(res: IncrementalResult, *, orientations: int = ORIENTATIONS) -> list
         Row(
             benchmark="incremental",
             measure=(
-                f"re-segment {h} x {w} cells around a changed {c} x {c} window of a "
-                f"{res.size} x {res.size} map ({orientations} orientations, fp32)"
+                f"update each heading's outputs that read a changed {c} x {c} window of a "
+                f"{res.size} x {res.size} map, max over {h} x {w} cells "
+                f"({orientations} orientations, fp32)"
             ),
             value=res.window_s,
             unit="s",
@@ -153,7 +174,7 @@ def rows_of(res: IncrementalResult, *, orientations: int = ORIENTATIONS) -> list
         ),
         Row(
             benchmark="incremental",
-            measure="windowed result vs full pass on those cells, max |difference|",
+            measure="updated result vs full pass on those cells, max |difference|",
             value=res.max_diff,
             better=None,
             target=Target("<=", TOLERANCE),
@@ -192,12 +213,12 @@ def main(argv: list[str] | None = None) -> int:
     h, w = res.resegmented.shape
     print(
         f"map {args.size} x {args.size}, changed {args.window} x {args.window} cells, "
-        f"influence radius {r} cells -> {h} x {w} cells re-segmented; torch {torch.__version__}, "
+        f"influence radius {r} cells -> max over {h} x {w} cells; torch {torch.__version__}, "
         f"{args.threads} threads"
     )
     print(f"full pass (baseline):    {res.full_s:8.3f} s")
     print(
-        f"windowed re-segmentation: {res.window_s:7.3f} s   {res.speedup:5.1f}x faster "
+        f"per-heading update:       {res.window_s:7.3f} s   {res.speedup:5.1f}x faster "
         f"(target >= {TARGET_SPEEDUP:g}x: {'ok' if res.speedup >= TARGET_SPEEDUP else 'MISSED'})"
     )
     print(

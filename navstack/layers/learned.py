@@ -44,7 +44,7 @@ from navstack.costmap import (
 from navstack.errors import FieldError
 from navstack.experience import CollisionExample
 from navstack.geometry import Pose, disc_cells
-from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
+from navstack.grid import OCCUPIED, UNKNOWN, GridInfo, OccupancyGrid
 from navstack.learning import BUNDLED_MODEL
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import OCCUPIED_FLOOR, layer_scores
@@ -241,6 +241,11 @@ class LearnedLayer(CostLayer):
         self._found: np.ndarray | None = None  # sized with the grid, like _confirmed
         #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
+        #: Per-heading outputs (K, rows, cols) of the cells whose every heading is known
+        #: (``_planes_valid``), kept from the first map change on: a later change inside them
+        #: re-segments each heading's own influence only.
+        self._planes: np.ndarray | None = None
+        self._planes_valid: np.ndarray | None = None
         #: (rows, cols) float32 scores the costs come from: calibrated, fused with the map.
         self.scores: np.ndarray | None = None
         self.segmentations = 0
@@ -497,6 +502,7 @@ class LearnedLayer(CostLayer):
         from navstack.learning.segcache import segment_cached
 
         grid = self._grid
+        self._planes = self._planes_valid = None  # a new map or network
         probs = segment_cached(
             grid,
             self.model,
@@ -509,23 +515,41 @@ class LearnedLayer(CostLayer):
         self._set_probabilities(probs.copy(), None)
 
     def _segment_changed(self, trinary: np.ndarray, changed: np.ndarray) -> None:
-        """Re-segment only the cells the changed ones can influence (the receptive field)."""
-        from navstack.learning.segmentation import influence_radius, segment_window
+        """Re-segment only the cells the changed ones can influence (the receptive field):
+        every heading of the grown window the first time a change lands there, afterwards
+        each heading's own influenced outputs (``segment_changed``) on the kept planes."""
+        from navstack.learning.segmentation import (
+            influence_radius,
+            segment_changed,
+            segment_orientations,
+        )
 
-        r = influence_radius(int(self.model.input_size), self.params.orientations)
-        win = CellWindow(
+        k = self.params.orientations
+        dtype = "bf16" if self.params.bf16 else "float32"
+        r = influence_radius(int(self.model.input_size), k)
+        cells = CellWindow(
             int(changed[:, 0].min()),
             int(changed[:, 0].max()) + 1,
             int(changed[:, 1].min()),
             int(changed[:, 1].max()) + 1,
-        ).grow(r, trinary.shape)
-        part = segment_window(
-            self.model,
-            trinary,
-            win,
-            orientations=self.params.orientations,
-            dtype="bf16" if self.params.bf16 else "float32",
         )
+        win = cells.grow(r, trinary.shape)
+        planes, valid = self._planes, self._planes_valid
+        if planes is not None and valid[win.slices].all():
+            segment_changed(self.model, trinary, cells, planes, dtype=dtype)
+            part = planes[(slice(None), *win.slices)].max(axis=0)
+        else:
+            fresh = segment_orientations(
+                self.model, trinary, orientations=k, window=win, dtype=dtype, known_only=True
+            )
+            if planes is None:
+                planes = np.full((k, *trinary.shape), np.nan, dtype=np.float32)
+                valid = np.zeros(trinary.shape, dtype=bool)
+                self._planes, self._planes_valid = planes, valid
+            planes[(slice(None), *win.slices)] = fresh
+            valid[win.slices] = True
+            part = fresh.max(axis=0)
+        part[np.isnan(trinary[win.slices]) | (trinary[win.slices] == UNKNOWN)] = np.nan
         probs = self.probabilities.copy()
         probs[win.slices] = part
         self._trinary = trinary

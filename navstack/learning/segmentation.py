@@ -396,6 +396,80 @@ def segment_orientations(
     return out
 
 
+def segment_changed(
+    model: CollisionNet,
+    trinary: np.ndarray,
+    changed: CellWindow,
+    planes: np.ndarray,
+    *,
+    device: str | torch.device | None = None,
+    dtype: DtypeLike = torch.float32,
+    tile: int = DEFAULT_TILE,
+) -> CellWindow:
+    """Bring the per-heading outputs ``planes`` (K, rows, cols), those of
+    :func:`segment_orientations` for the map before a change, up to date with ``trinary``
+    after the cells of ``changed`` changed; return the window whose per-cell maximum may
+    have moved (``changed`` grown by :func:`influence_radius`).
+
+    Each heading recomputes only the outputs whose n x n window reads a changed cell: in its
+    canvas the changed cells' lattice points lie in a box, grown by n - 1 and the one-cell
+    reach of nearest-neighbour resampling; at 0 degrees that is (changed + n) squared instead
+    of the (changed + 2 x influence radius) square all headings need together. Unknown cells
+    become NaN. Equal to ``segment_orientations`` of the new map on every cell (tested)."""
+    t = np.asarray(trinary, dtype=np.float32)
+    if t.ndim != 2:
+        raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
+    changed = _check_window(changed, t.shape)
+    k = planes.shape[0]
+    _orientation_count(k)
+    if planes.shape[1:] != t.shape:
+        raise ValueError(f"planes of shape {planes.shape} do not match the map {t.shape}")
+    n = model.input_size
+    grown = changed.grow(influence_radius(n, k), t.shape)
+    known = ~_unknown(t[grown.slices])
+    view = planes[(slice(None), *grown.slices)]  # a view: written in place
+    view[:, ~known] = np.nan
+    if getattr(model, "orientation_free", False):  # every heading is the same pass
+        one = segment_orientations(
+            model,
+            t,
+            orientations=1,
+            window=grown,
+            device=device,
+            dtype=dtype,
+            tile=tile,
+            known_only=True,
+        )[0]
+        view[:] = one[None]
+        return grown
+    run = _Runner(model, device, dtype)
+    padded = padded_map(t)
+    c = n // 2
+    r0, c0 = changed.row0 - grown.row0, changed.col0 - grown.col0
+    inner = (slice(r0, r0 + changed.shape[0]), slice(c0, c0 + changed.shape[1]))
+    canvases, needed, masks = [], [], []
+    for phi in orientation_angles(k):
+        cv = _canvas(padded, n, float(phi), grown)
+        cu, cvv = cv.out_u[inner], cv.out_v[inner]
+        # input pixels a changed cell can feed: its lattice point's, +-1 for the rounding
+        u_lo, u_hi = int(cu.min()) + c - 1, int(cu.max()) + c + 1
+        v_lo, v_hi = int(cvv.min()) + c - 1, int(cvv.max()) + c + 1
+        hit = (
+            known
+            & (cv.out_u >= u_lo - (n - 1))
+            & (cv.out_u <= u_hi)
+            & (cv.out_v >= v_lo - (n - 1))
+            & (cv.out_v <= v_hi)
+        )
+        canvases.append(cv)
+        masks.append(hit)
+        needed.append((cv.out_u[hit], cv.out_v[hit]))
+    probs = _run_canvases(run, [cv.values for cv in canvases], tile=tile, needed=needed)
+    for plane, p, cv, hit in zip(view, probs, canvases, masks, strict=True):
+        plane[hit] = p[cv.out_u[hit], cv.out_v[hit]]
+    return grown
+
+
 def _unknown(trinary: np.ndarray) -> np.ndarray:
     return np.isnan(trinary) | (trinary == np.float32(UNKNOWN))
 

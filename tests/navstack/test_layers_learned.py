@@ -178,13 +178,13 @@ def test_a_changed_map_is_resegmented_only_in_the_window_and_equals_a_full_segme
     layer.on_map(grid)
     layer.update_bounds((0.0, 0.0, 0.0), Bounds.empty())  # forget the first full touch
     windows = []
-    real = segmentation.segment_window
+    real = segmentation.segment_orientations
 
-    def spy(model, trinary, window, **kw):
-        windows.append(window)
-        return real(model, trinary, window, **kw)
+    def spy(model, trinary, **kw):
+        windows.append(kw.get("window"))
+        return real(model, trinary, **kw)
 
-    monkeypatch.setattr(segmentation, "segment_window", spy)
+    monkeypatch.setattr(segmentation, "segment_orientations", spy)
     data = grid.data.copy()
     data[30:34, 40:43] = 1.0 - np.nan_to_num(data[30:34, 40:43], nan=1.0)
     changed = OccupancyGrid(grid.info, data)
@@ -197,6 +197,33 @@ def test_a_changed_map_is_resegmented_only_in_the_window_and_equals_a_full_segme
     np.testing.assert_allclose(layer.probabilities, full, atol=1e-5)
     touched = bounds_to_window(grid.info, layer.update_bounds((0, 0, 0), Bounds.empty()))
     assert touched == windows[0]
+
+
+def test_a_second_change_in_the_same_place_updates_each_heading_s_own_influence(monkeypatch):
+    """The first change keeps every heading of its window; the next one there re-segments
+    per heading only what reads it (segment_changed), and still equals a full segmentation."""
+    grid, model = cluttered(), random_model(4)
+    layer = _layer(model)
+    layer.on_map(grid)
+    calls = []
+    real = segmentation.segment_changed
+
+    def spy(*a, **kw):
+        calls.append(a[2])
+        return real(*a, **kw)
+
+    monkeypatch.setattr(segmentation, "segment_changed", spy)
+    data = grid.data.copy()
+    for step, value in enumerate((1.0, 0.0, np.nan)):
+        data[31:33, 40:42] = value  # a box moved in, away, then unseen
+        changed = OccupancyGrid(grid.info, data.copy())
+        layer.on_map(changed)
+        assert len(calls) == step  # the first change fills the planes, the others use them
+        full = segment_map(changed, model, 0.05, orientations=8).data
+        np.testing.assert_allclose(layer.probabilities, full, atol=1e-5)
+    assert calls == [CellWindow(31, 33, 40, 42)] * 2
+    layer.set_model(random_model(5))  # a new network: the planes are dropped
+    assert layer._planes is None
 
 
 def test_the_same_map_again_is_not_resegmented():

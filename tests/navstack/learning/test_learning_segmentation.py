@@ -322,3 +322,49 @@ def test_known_only_skips_unknown_cells_and_keeps_the_known_ones():
     assert np.isnan(known[:, unknown]).all()
     np.testing.assert_allclose(known[:, ~unknown], full[:, ~unknown], atol=1e-6, rtol=0)
     np.testing.assert_allclose(segment(model, t), np.where(unknown, np.nan, full.max(0)), atol=1e-6)
+
+
+@pytest.mark.parametrize("orientations", [8, 4, 3])
+def test_segment_changed_keeps_every_heading_equal_to_a_full_pass(orientations):
+    """Three changes in a row (one at the map's border, one turning cells unknown and
+    back): after each, every heading's plane equals segment_orientations of the new map."""
+    from navstack.learning.segmentation import segment_changed
+
+    rng = np.random.default_rng(31)
+    t = room_trinary(52, 47, seed=32)
+    model = seeded_model("dilated_fcn_lenet", N, seed=33, gain=2.0)
+    planes = segment_orientations(model, t, orientations=orientations, known_only=True)
+    for win in (CellWindow(20, 26, 18, 23), CellWindow(0, 4, 40, 47), CellWindow(30, 33, 5, 12)):
+        t = t.copy()
+        t[win.slices] = rng.choice([0.0, 1.0, 0.5], size=win.shape).astype(np.float32)
+        grown = segment_changed(model, t, win, planes)
+        assert grown.row0 <= win.row0 and grown.row1 >= win.row1
+        expected = segment_orientations(model, t, orientations=orientations, known_only=True)
+        np.testing.assert_allclose(planes, expected, atol=1e-5, rtol=0)  # float order only
+
+
+def test_segment_changed_touches_fewer_outputs_at_right_angles_than_the_grown_window():
+    """At 0 degrees the recomputed outputs are the changed window grown by n - 1 (+1 for the
+    resampling), not by the all-heading influence radius on every side."""
+    from navstack.learning import segmentation as seg
+
+    calls = []
+    real = seg._run_canvases
+
+    def spy(run, canvases, **kw):
+        calls.append([len(u) for u, _ in kw["needed"]])
+        return real(run, canvases, **kw)
+
+    t = random_trinary(80, 80, seed=34)
+    t[t == 0.5] = 0.0
+    model = seeded_model("dilated_fcn_lenet", N, seed=35)
+    planes = segment_orientations(model, t, orientations=8, known_only=True)
+    win = CellWindow(38, 42, 38, 42)
+    t[win.slices] = 1.0
+    seg._run_canvases = spy
+    try:
+        grown = seg.segment_changed(model, t, win, planes)
+    finally:
+        seg._run_canvases = real
+    (counts,) = calls
+    assert counts[0] <= (4 + N + 1) ** 2 < grown.shape[0] * grown.shape[1]
