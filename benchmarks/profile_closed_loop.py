@@ -45,7 +45,7 @@ from navstack.planning.smoother import VelocitySmoother  # noqa: E402
 from sims.laser import Laser  # noqa: E402
 from sims.mapping import explore_world  # noqa: E402
 from sims.physics import Simulator  # noqa: E402
-from sims.scenario import load_scenario, run_once  # noqa: E402
+from sims.scenario import load_scenario  # noqa: E402
 from sims.worlds import generate_world  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -141,22 +141,13 @@ def instrumented() -> Iterator[None]:
 
 
 def one_run(spec, world, occupancy, config) -> tuple[Any, float]:
-    """One closed-loop run; returns its record and wall seconds."""
-    t0 = time.perf_counter()
-    rec, nav = run_once(
-        world=world,
-        occupancy=occupancy,
-        config=config,
-        robot=spec.robot,
-        start=spec.start,
-        goal=spec.goal,
-        seed=spec.seed,
-        time_limit=spec.time_limit,
-        control_rate=spec.control_rate,
-    )
-    wall = time.perf_counter() - t0
-    nav.close()
-    return rec, wall
+    """One closed-loop run, as bench_closed_loop times it: its record and wall seconds."""
+    try:
+        from benchmarks.bench_closed_loop import closed_loop
+    except ImportError:  # run as a script: benchmarks/ itself is on sys.path
+        from bench_closed_loop import closed_loop
+
+    return closed_loop(spec, world, occupancy, config)
 
 
 def main() -> None:

@@ -429,18 +429,13 @@ def segment_changed(
     known = ~_unknown(t[grown.slices])
     view = planes[(slice(None), *grown.slices)]  # a view: written in place
     view[:, ~known] = np.nan
-    if getattr(model, "orientation_free", False):  # every heading is the same pass
-        one = segment_orientations(
-            model,
-            t,
-            orientations=1,
-            window=grown,
-            device=device,
-            dtype=dtype,
-            tile=tile,
+    if getattr(model, "orientation_free", False) or int(getattr(model, "output_stride", 1)) != 1:
+        # one pass answers every heading; or a strided network, whose interpolated outputs
+        # reach past its window: every heading of the grown window
+        view[:] = segment_orientations(
+            model, t, orientations=k, window=grown, device=device, dtype=dtype, tile=tile,
             known_only=True,
-        )[0]
-        view[:] = one[None]
+        )  # fmt: skip
         return grown
     run = _Runner(model, device, dtype)
     padded = padded_map(t)

@@ -368,3 +368,21 @@ def test_segment_changed_touches_fewer_outputs_at_right_angles_than_the_grown_wi
         seg._run_canvases = real
     (counts,) = calls
     assert counts[0] <= (4 + N + 1) ** 2 < grown.shape[0] * grown.shape[1]
+
+
+@pytest.mark.parametrize("model_type", ["student"])
+def test_segment_changed_with_other_networks_equals_a_full_pass(model_type):
+    """The single-pass student (every heading one pass). (A stride-4 FCN's windowed
+    segmentation differs from its full pass already: its pooling grid follows the canvas.)"""
+    from navstack.learning.segmentation import segment_changed
+
+    n = 96
+    t = room_trinary(60, 58, seed=36)
+    model = seeded_model(model_type, n, seed=37)
+    planes = segment_orientations(model, t, orientations=8, known_only=True)
+    win = CellWindow(27, 31, 25, 30)
+    t = t.copy()
+    t[win.slices] = 1.0 - t[win.slices]
+    segment_changed(model, t, win, planes)
+    expected = segment_orientations(model, t, orientations=8, known_only=True)
+    np.testing.assert_allclose(planes, expected, atol=1e-5, rtol=0)
