@@ -137,8 +137,38 @@ def sample_grid(values: np.ndarray, info: GridInfo, xy: np.ndarray, outside: flo
     """(..., 2) world points -> (...) entries of a (rows, cols) per-cell array at the cells
     they lie in; ``outside`` for points off the grid (in ``values``' dtype)."""
     xy = np.asarray(xy, dtype=np.float64)
+    if info.origin_yaw == 0.0 and values.shape == info.shape:
+        return sample_grid_xy(values, info, xy[..., 0], xy[..., 1], outside)
     rc = info.world_to_cell(xy.reshape(-1, 2))
     inside = info.in_bounds(rc)
     out = np.full(len(rc), outside, dtype=values.dtype)
     out[inside] = values[rc[inside, 0], rc[inside, 1]]
     return out.reshape(xy.shape[:-1])
+
+
+def sample_grid_xy(
+    values: np.ndarray, info: GridInfo, x: np.ndarray, y: np.ndarray, outside: float
+) -> np.ndarray:
+    """:func:`sample_grid` for world x and y given apart, (...) each: no (N, 2) packing, and on
+    an unrotated grid one floor per axis and, when every point is on the grid (as rollouts
+    and paths mostly are), a single gather. The same cells as ``world_to_cell``."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if info.origin_yaw != 0.0 or values.shape != info.shape:
+        return sample_grid(values, info, np.stack([x, y], axis=-1), outside)
+    col = np.floor((x - info.origin_x) / info.resolution).astype(np.int64)
+    row = np.floor((y - info.origin_y) / info.resolution).astype(np.int64)
+    if (
+        row.size
+        and row.min() >= 0
+        and row.max() < info.height
+        and col.min() >= 0
+        and col.max() < info.width
+    ):
+        return values[row, col]
+    if values.size == 0:
+        return np.full(row.shape, outside, dtype=values.dtype)
+    inside = (row >= 0) & (row < info.height) & (col >= 0) & (col < info.width)
+    out = values.reshape(-1)[np.where(inside, row * info.width + col, 0)]
+    out[~inside] = outside
+    return out

@@ -55,7 +55,7 @@ from navstack.costmap import (
 )
 from navstack.errors import ConfigError, FieldError
 from navstack.geometry import Pose, wrap_angle
-from navstack.grid import sample_grid
+from navstack.grid import sample_grid_xy
 from navstack.limits import MAX_ROLLOUT_POINTS, MAX_ROLLOUT_STEPS, check_finite_fields
 from navstack.planning.paths import densify
 
@@ -206,29 +206,6 @@ def _sign(x: float, deadband: float) -> int:
     return 0 if abs(x) <= deadband else (1 if x > 0 else -1)
 
 
-def _sample_costs(costs: np.ndarray, info: Any, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """(...) world x and y (m) -> (...) uint8 costs of the cells they lie in, LETHAL off the
-    grid: ``sample_grid`` without packing the points into (N, 2) first."""
-    if info.origin_yaw != 0.0 or costs.shape != info.shape:
-        return sample_grid(costs, info, np.stack([x, y], axis=-1), LETHAL_OBSTACLE)
-    col = np.floor((x - info.origin_x) / info.resolution).astype(np.int64)
-    row = np.floor((y - info.origin_y) / info.resolution).astype(np.int64)
-    if (
-        row.size
-        and row.min() >= 0
-        and row.max() < info.height
-        and col.min() >= 0
-        and col.max() < info.width
-    ):  # all on the grid, as rollouts mostly are
-        return costs[row, col]
-    if costs.size == 0:
-        return np.full(row.shape, LETHAL_OBSTACLE, dtype=np.uint8)
-    inside = (row >= 0) & (row < info.height) & (col >= 0) & (col < info.width)
-    out = costs.reshape(-1)[np.where(inside, row * info.width + col, 0)]
-    out[~inside] = LETHAL_OBSTACLE
-    return out
-
-
 def _nearest_points(
     px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -344,7 +321,7 @@ class DwaController:
 
         if p.follow_forced_crossings:
             near = dense[(arc >= s0) & (arc <= s0 + p.lookahead_distance)]
-            pc = _sample_costs(costs, info, near[:, 0], near[:, 1])
+            pc = sample_grid_xy(costs, info, near[:, 0], near[:, 1], LETHAL_OBSTACLE)
             if np.any(pc == MAX_NON_OBSTACLE):
                 max_cost = np.maximum(max_cost - 1.0, 0.0)
         end = traj[:, -1, :]
@@ -460,8 +437,10 @@ class DwaController:
     ) -> tuple[np.ndarray, np.ndarray]:
         """(S,) valid rollouts and (S,) highest normalised cost along each (unknown reads 0)."""
         p = self.params
-        c = _sample_costs(costs, info, traj[:, 1:, 0], traj[:, 1:, 1])
-        start_cost = int(_sample_costs(costs, info, traj[:1, 0, 0], traj[:1, 0, 1])[0])
+        c = sample_grid_xy(costs, info, traj[:, 1:, 0], traj[:, 1:, 1], LETHAL_OBSTACLE)
+        start_cost = int(
+            sample_grid_xy(costs, info, traj[:1, 0, 0], traj[:1, 0, 1], LETHAL_OBSTACLE)[0]
+        )
         unknown = c == NO_INFORMATION
         blocked = c == LETHAL_OBSTACLE
         escaping = start_cost == INSCRIBED_INFLATED_OBSTACLE
