@@ -275,16 +275,18 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     scores = None if key is None else segcache.read_output(grid, key)
     if scores is None:
         from navstack.learning.checkpoint import load_checkpoint
-        from navstack.learning.scoring import layer_scores
+        from navstack.learning.scoring import score_map
 
         model, cfg = load_checkpoint(checkpoint)
-        probs = segcache.segment_cached(
-            grid, model, cfg.resolution, orientations=args.orientations, disk=args.cache
+        scores = score_map(
+            grid,
+            model,
+            cfg.resolution,
+            calibration=cfg.calibration,
+            orientations=args.orientations,
+            raw=args.raw,
+            disk=args.cache,
         )
-        if args.raw:
-            scores = probs.astype(np.float32)
-        else:
-            scores = layer_scores(probs, grid.trinary(), cfg.calibration)
         # the checkpoint's files may have changed while they loaded: keep only what they
         # still say
         if key is not None and key == segcache.output_key(

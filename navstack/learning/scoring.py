@@ -59,11 +59,16 @@ def score_map(
     orientations: int = 8,
     dtype: str = "float32",
     raw: bool = False,
+    disk: bool = False,
 ) -> np.ndarray:
-    """(rows, cols) float32 learned-layer scores of ``grid`` (the network's own with ``raw``)."""
-    from navstack.learning.segmentation import segment_map
+    """(rows, cols) float32 learned-layer scores of ``grid`` (the network's own with ``raw``),
+    from the segmentation cache (:mod:`~navstack.learning.segcache`; ``disk``: also beside
+    the map's file)."""
+    from navstack.learning.segcache import segment_cached
 
-    probs = segment_map(grid, model, model_resolution, orientations=orientations, dtype=dtype).data
+    probs = segment_cached(
+        grid, model, model_resolution, orientations=orientations, dtype=dtype, disk=disk
+    )
     if raw:
         return probs.astype(np.float32)
     return layer_scores(probs, grid.trinary(), calibration)
