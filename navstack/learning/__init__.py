@@ -26,6 +26,18 @@ from typing import Any
 #: code that only looks at the files (the segmentation cache) need not import torch.
 CONFIG_FILE = "config.yml"
 WEIGHTS_FILE = "model.pkl"
+
+
+def checkpoint_config_path(directory: str | Path) -> Path:
+    """The config file of a checkpoint folder: ``config.yml``, or ``config.yaml`` when there
+    is only that (the file may not exist; the loader says so)."""
+    root = Path(directory)
+    path = root / CONFIG_FILE
+    if not path.is_file() and (root / "config.yaml").is_file():
+        return root / "config.yaml"
+    return path
+
+
 #: The model shipped with navstack (trained on the training split; see its MODEL_CARD.md):
 #: the learned layer's and ``navstack segment``'s default.
 BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "data" / "models" / "dilated_fcn_lenet_60"

@@ -35,7 +35,7 @@ import yaml
 
 from navstack.errors import CheckpointError, ConfigError
 from navstack.fileio import atomic_write, make_dir
-from navstack.learning import CONFIG_FILE, WEIGHTS_FILE
+from navstack.learning import CONFIG_FILE, WEIGHTS_FILE, checkpoint_config_path
 from navstack.learning.calibration import Calibration
 from navstack.learning.models import (
     MODEL_TYPES,
@@ -290,9 +290,7 @@ def load_checkpoint(
         raise CheckpointError(
             f"{root}: checkpoint directory {what} (expected {CONFIG_FILE} and {WEIGHTS_FILE})"
         )
-    cfg_path = root / CONFIG_FILE
-    if not cfg_path.is_file() and (root / "config.yaml").is_file():
-        cfg_path = root / "config.yaml"
+    cfg_path = checkpoint_config_path(root)
     if not cfg_path.is_file():
         raise _err(cfg_path, "missing (a checkpoint needs it, with input_size and model_type)")
     config = _read_config(cfg_path)

@@ -169,13 +169,11 @@ def _file_sha1(path: Path, limit: int) -> bytes | None:
 def checkpoint_digest(directory: str | Path) -> str | None:
     """Digest of a checkpoint folder's files (config and weights) as bytes, without loading
     them; None when they cannot be read (the caller then loads the checkpoint and reports)."""
-    from navstack.learning import CONFIG_FILE, WEIGHTS_FILE
+    from navstack.learning import WEIGHTS_FILE, checkpoint_config_path
     from navstack.limits import MAX_WEIGHTS_BYTES, MAX_YAML_BYTES
 
     root = Path(directory)
-    config = root / CONFIG_FILE
-    if not config.is_file() and (root / "config.yaml").is_file():
-        config = root / "config.yaml"  # as load_checkpoint reads it
+    config = checkpoint_config_path(root)  # the file load_checkpoint reads
     h = hashlib.sha1()
     for path, limit in ((config, MAX_YAML_BYTES), (root / WEIGHTS_FILE, MAX_WEIGHTS_BYTES)):
         digest = _file_sha1(path, limit)
