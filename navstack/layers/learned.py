@@ -44,7 +44,7 @@ from navstack.costmap import (
 from navstack.errors import FieldError
 from navstack.experience import CollisionExample
 from navstack.geometry import Pose, disc_cells
-from navstack.grid import OCCUPIED, UNKNOWN, GridInfo, OccupancyGrid
+from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
 from navstack.learning import BUNDLED_MODEL
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import OCCUPIED_FLOOR, layer_scores
@@ -548,8 +548,7 @@ class LearnedLayer(CostLayer):
                 self._planes, self._planes_valid = planes, valid
             planes[(slice(None), *win.slices)] = fresh
             valid[win.slices] = True
-            part = fresh.max(axis=0)
-        part[np.isnan(trinary[win.slices]) | (trinary[win.slices] == UNKNOWN)] = np.nan
+            part = fresh.max(axis=0)  # unknown cells: NaN in every plane, so here too
         probs = self.probabilities.copy()
         probs[win.slices] = part
         self._trinary = trinary
