@@ -125,6 +125,17 @@ class CellWindow:
     col0: int
     col1: int
 
+    @classmethod
+    def around(cls, cells: np.ndarray) -> CellWindow:
+        """The smallest window holding every one of the (N >= 1, 2) [row, col] ``cells``."""
+        rc = np.asarray(cells)
+        return cls(
+            int(rc[:, 0].min()),
+            int(rc[:, 0].max()) + 1,
+            int(rc[:, 1].min()),
+            int(rc[:, 1].max()) + 1,
+        )
+
     @property
     def is_empty(self) -> bool:
         return self.row1 <= self.row0 or self.col1 <= self.col0

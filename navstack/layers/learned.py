@@ -280,12 +280,7 @@ class LearnedLayer(CostLayer):
         with self._lock:
             info = self.info
             near = disc_cells(info, bump.point, p.confirm_radius)
-            win = CellWindow(
-                int(near[:, 0].min()),
-                int(near[:, 0].max()) + 1,
-                int(near[:, 1].min()),
-                int(near[:, 1].max()) + 1,
-            )
+            win = CellWindow.around(near)
             local = np.zeros(win.shape, dtype=bool)
             rel = near - (win.row0, win.col0)
             local[rel[:, 0], rel[:, 1]] = True
@@ -316,12 +311,7 @@ class LearnedLayer(CostLayer):
             return
         with self._lock:
             self._proven[new[:, 0], new[:, 1]] = True
-            win = CellWindow(
-                int(new[:, 0].min()),
-                int(new[:, 0].max()) + 1,
-                int(new[:, 1].min()),
-                int(new[:, 1].max()) + 1,
-            )
+            win = CellWindow.around(new)
             self._refresh(win)
 
     def relax(self) -> bool:
@@ -527,12 +517,7 @@ class LearnedLayer(CostLayer):
         k = self.params.orientations
         dtype = "bf16" if self.params.bf16 else "float32"
         r = influence_radius(int(self.model.input_size), k)
-        cells = CellWindow(
-            int(changed[:, 0].min()),
-            int(changed[:, 0].max()) + 1,
-            int(changed[:, 1].min()),
-            int(changed[:, 1].max()) + 1,
-        )
+        cells = CellWindow.around(changed)
         win = cells.grow(r, trinary.shape)
         planes, valid = self._planes, self._planes_valid
         if planes is not None and valid[win.slices].all():

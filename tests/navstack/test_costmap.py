@@ -216,3 +216,13 @@ def test_cost_values_are_those_of_costmap_2d():
         254,
         255,
     )
+
+
+def test_a_window_around_cells_is_their_bounding_box():
+    from navstack.costmap import CellWindow
+
+    cells = np.array([[4, 7], [2, 9], [5, 3]])
+    win = CellWindow.around(cells)
+    assert win == CellWindow(2, 6, 3, 10)
+    assert win.shape == (4, 7)
+    assert CellWindow.around(np.array([[1, 1]])) == CellWindow(1, 2, 1, 2)
