@@ -105,7 +105,7 @@ def segmentation_flops(model, t: np.ndarray) -> int:
         cv = seg._canvas(padded_map(t), n, float(phi), CellWindow(0, t.shape[0], 0, t.shape[1]))
         known = ~seg._unknown(t)  # segment() skips what only unknown cells need
         for rows, cols, _, _ in seg._band_tiles(
-            (cv.out_u[known], cv.out_v[known]), *cv.values.shape, n, seg.DEFAULT_TILE
+            (cv.out_u[known], cv.out_v[known]), cv.values.shape[0], n, seg.DEFAULT_TILE
         ):
             total += conv_flops(model, rows.stop - rows.start, cols.stop - cols.start)
     return total

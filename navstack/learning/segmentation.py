@@ -262,9 +262,9 @@ _BAND_HALO, _BAND_INPUT_SHARE, _BAND_CALL = 3, 0.01, 600.0
 
 
 def _band_tiles(
-    needed: tuple[np.ndarray, np.ndarray], h: int, w: int, n: int, tile: int
+    needed: tuple[np.ndarray, np.ndarray], h: int, n: int, tile: int
 ) -> list[tuple[slice, slice, int, int]]:
-    """Tiles of an (h, w) canvas of a stride-1 network that compute only the outputs in
+    """Tiles of a canvas of ``h`` rows of a stride-1 network that compute only the outputs in
     ``needed`` (rows, cols) and their row bands' column spans, with the band height that
     costs least; as :func:`_tiles`, each (input rows, input cols, kept rows, kept cols)."""
     ho = h - n + 1
@@ -322,7 +322,7 @@ def _run_canvases(
     jobs: dict[tuple[int, int], list[tuple[int, slice, slice, int, int]]] = {}
     for ci, cv in enumerate(canvases):
         if needed is not None and stride == 1:
-            tiles = _band_tiles(needed[ci], *cv.shape, n, tile)
+            tiles = _band_tiles(needed[ci], cv.shape[0], n, tile)
         else:
             tiles = _tiles(*cv.shape, n, tile, stride)
         for rows, cols, kr, kq in tiles:

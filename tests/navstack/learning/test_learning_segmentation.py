@@ -302,7 +302,7 @@ def test_diagonal_canvases_compute_far_fewer_outputs_than_their_bounding_box():
     n = 60
     t = random_trinary(100, 100, seed=23)
     cv = seg._canvas(padded_map(t), n, math.pi / 4, CellWindow(0, 100, 0, 100))
-    tiles = seg._band_tiles((cv.out_u, cv.out_v), *cv.values.shape, n, seg.DEFAULT_TILE)
+    tiles = seg._band_tiles((cv.out_u, cv.out_v), cv.values.shape[0], n, seg.DEFAULT_TILE)
     covered = np.zeros((cv.values.shape[0] - n + 1, cv.values.shape[1] - n + 1), bool)
     for rows, cols, kr, kq in tiles:
         assert rows.stop <= cv.values.shape[0] and cols.stop <= cv.values.shape[1]
