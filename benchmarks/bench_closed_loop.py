@@ -1,13 +1,14 @@
 """Closed-loop speed: one Fig. 1 office run (simulator + navigator) on one core.
 
-For the baseline and the bumper config, drives ``run_once`` on the explored Fig. 1 map and
-prints simulated seconds, wall seconds and the real-time factor (target >= 20x), with a
-breakdown of the wall time: physics (``Simulator.step``), laser, and the navigator's
-``step``, of which costmap updates, global planning (Dijkstra and the path-blocked check), the DWA
-controller and the velocity smoother. The baseline, measured in the same process: the same
-commands replayed open loop in a fresh simulator, i.e. a bare physics-only run of the same
-simulated duration; the ratio says what the navigation stack costs on top of the physics.
-Map exploration is done once beforehand and reported apart.
+For the baseline and the bumper config, drives the demo's run (``sims.demo.drive_scenario``)
+on the explored Fig. 1 map and prints simulated seconds, wall seconds and the real-time
+factor (target >= 20x), with a breakdown of the wall time: physics (``Simulator.step``),
+laser, and the navigator's ``step``, of which costmap updates, global planning (Dijkstra and
+the path-blocked check), the DWA controller and the velocity smoother. The baseline,
+measured in the same process: the same commands replayed open loop in a fresh simulator,
+i.e. a bare physics-only run of the same simulated duration; the ratio says what the
+navigation stack costs on top of the physics. Map exploration is done once beforehand and
+reported apart.
 
     python benchmarks/bench_closed_loop.py [--repeats N] [--profile]
 """
@@ -38,10 +39,11 @@ from navstack.navigator import Navigator  # noqa: E402
 from navstack.planning.dijkstra import DijkstraPlanner  # noqa: E402
 from navstack.planning.dwa import DwaController  # noqa: E402
 from navstack.planning.smoother import VelocitySmoother  # noqa: E402
+from sims.demo import drive_scenario  # noqa: E402
 from sims.laser import Laser  # noqa: E402
 from sims.mapping import explore_world  # noqa: E402
 from sims.physics import Simulator  # noqa: E402
-from sims.scenario import load_scenario, run_once  # noqa: E402
+from sims.scenario import load_scenario  # noqa: E402
 from sims.worlds import generate_world  # noqa: E402
 
 if TYPE_CHECKING:
@@ -123,17 +125,7 @@ def closed_loop(spec, world, occupancy, config: StackConfig) -> tuple[Any, float
     CALLS.clear()
     COMMANDS.clear()
     t0 = time.perf_counter()
-    rec, nav = run_once(
-        world=world,
-        occupancy=occupancy,
-        config=config,
-        robot=spec.robot,
-        start=spec.start,
-        goal=spec.goal,
-        seed=spec.seed,
-        time_limit=spec.time_limit,
-        control_rate=spec.control_rate,
-    )
+    rec, nav = drive_scenario(spec, world, occupancy, config)  # the demo's run
     wall = time.perf_counter() - t0
     nav.close()  # stops the layers' background work (the learned layer's fine-tuning)
     return rec, wall
