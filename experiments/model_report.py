@@ -40,9 +40,18 @@ def _row(name: str, result: dict) -> list[str]:
         f"{100 * lay['precision_at_threshold']:.1f} "
         f"({100 * lay['precision_1cell_at_threshold']:.1f}) | "
         f"{100 * lay['recall_at_threshold']:.1f} | {100 * lay['hidden_recall_at_threshold']:.1f} | "
+        f"{_seen_recall(result)} | "
         f"{100 * lay['ece']:.1f} | {100 * f['laser_map']:.1f} / {100 * f['learned']:.1f} / "
         f"{100 * f['oracle']:.1f} |"
     ]
+
+
+def _seen_recall(result: dict) -> str:
+    unseen, hidden = result.get("unseen_object_collision_cells"), result["hidden_collision_cells"]
+    if unseen is None:
+        return "–"
+    recall = result["layer"]["hidden_seen_object_recall_at_threshold"]
+    return f"{100 * recall:.1f} ({100 * unseen / max(hidden, 1):.0f} %)"
 
 
 def main() -> None:
@@ -89,12 +98,16 @@ def main() -> None:
         "",
         f"Learned layer of `{Path(args.config).name}` (lethal above {t:.2f}). AP in percent over "
         "the valid cells; precision, recall and hidden-cell recall at the lethal threshold "
-        "(precision with a one-cell tolerance in brackets); ECE of the learned layer's score; "
+        "(precision with a one-cell tolerance in brackets); the same recall on the hidden "
+        "cells of objects the laser sees some part of (a table top over its legs; not a low "
+        "bed or a frameless glass partition, of which the map shows nothing), with the share "
+        "of the hidden cells on objects it sees nothing of (procedural worlds only); ECE of "
+        "the learned layer's score; "
         "reachable floor the laser map / learned / oracle costmaps forbid the robot's centre.",
         "",
         "| maps | AP occupancy | AP network | AP layer | gain | precision | recall "
-        "| hidden recall | ECE | floor forbidden % |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        "| hidden recall | on seen objects (unseen share) | ECE | floor forbidden % |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for name, r in results.items():
         label = f"{name} split ({r['cases']} worlds)" if name in args.splits else f"outside: {name}"
@@ -118,10 +131,64 @@ def main() -> None:
             else ""
         ),
     ]
+    if "test" in cases_by:
+        limits = _border_limits(args.model, config, cases_by["test"])
+        slim["test"]["border_limits"] = limits
+        (out / "model_report.json").write_text(
+            json.dumps({"model": args.model, "results": slim}, indent=1) + "\n"
+        )
+        lines[-2:-2] = [
+            "",
+            "What bounds the hidden-cell recall (test split; hidden collision cells of objects "
+            "the laser sees some part of): the network's own output exceeds 0.5 at "
+            f"{100 * limits['hidden_raw_above_half']:.0f} % of them, and somewhere within one "
+            f"cell of {100 * limits['hidden_raw_above_half_within_one_cell']:.0f} %; yet of the "
+            "map's free cells where it exceeds 0.97, only "
+            f"{100 * limits['collision_share_raw_above_0.97']:.0f} % are collision cells and "
+            f"{100 * limits['within_one_cell_share_raw_above_0.97']:.0f} % lie within one cell "
+            "of one: the network finds the borders to within a cell, so no calibrated score of "
+            "a single cell passes 0.5 with confidence.",
+        ]
     (out / "model_report.md").write_text("\n".join(lines) + "\n")
     if "test" in cases_by:
         _reliability(args.model, config, cases_by["test"], out / "reliability.png")
     print("\n".join(lines))
+
+
+def _border_limits(model: str, config, cases) -> dict[str, float]:
+    """How the network's raw output sits on the hidden borders of seen objects, and how often
+    its most confident free-map cells are collision cells (the label noise at borders)."""
+    import scipy.ndimage as ndi
+
+    from navstack.config import build_costmap
+    from navstack.grid import OCCUPIED
+    from navstack.layers.learned import LearnedLayer
+    from sims.evaluation import learned_config
+
+    cfg = learned_config(model, config)
+    hid = above = near = top = top_hit = top_near = 0
+    for case in cases:
+        lc = build_costmap(cfg, case.grid)
+        layer = next(la for la in lc.layers if isinstance(la, LearnedLayer))
+        raw = np.nan_to_num(layer.probabilities, nan=0.0)
+        border = (case.truth == 1) & case.hidden
+        if case.unseen is not None:
+            border &= ~case.unseen
+        hid += int(border.sum())
+        above += int((border & (raw > 0.5)).sum())
+        near += int((border & ndi.binary_dilation(raw > 0.5, structure=np.ones((3, 3)))).sum())
+        sure = (raw > 0.97) & (case.truth != -1) & (case.grid.trinary() != OCCUPIED)
+        top += int(sure.sum())
+        top_hit += int((sure & (case.truth == 1)).sum())
+        top_near += int(
+            (sure & ndi.binary_dilation(case.truth == 1, structure=np.ones((3, 3)))).sum()
+        )
+    return {
+        "hidden_raw_above_half": above / max(hid, 1),
+        "hidden_raw_above_half_within_one_cell": near / max(hid, 1),
+        "collision_share_raw_above_0.97": top_hit / max(top, 1),
+        "within_one_cell_share_raw_above_0.97": top_near / max(top, 1),
+    }
 
 
 def _reliability(model: str, config, cases, path: Path) -> None:

@@ -85,9 +85,18 @@ def series(world, grid, gt, config, pairs, *, label: str) -> list[dict]:
         memory = nav.snapshot().only([layer.name])
         metrics = world_ap(layer.model, grid, gt)
         nav.close()
-        rows.append({"run": i, "collisions": rec.collisions, "outcome": rec.outcome, **metrics})
+        rows.append(
+            {
+                "run": i,
+                "collisions": rec.collisions,
+                "outcome": rec.outcome,
+                "reason": rec.reason,
+                **metrics,
+            }
+        )
         print(
-            f"{label:>7} run {i:2d}: {rec.collisions:2d} collisions ({rec.outcome:9s}) "
+            f"{label:>7} run {i:2d}: {rec.collisions:2d} collisions ({rec.outcome:9s}: "
+            f"{rec.reason}) "
             f"AP {100 * metrics['ap']:5.1f}  recall {100 * metrics['recall']:5.1f}",
             flush=True,
         )

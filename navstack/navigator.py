@@ -22,7 +22,7 @@ from navstack.config import StackConfig, build_costmap
 from navstack.errors import NavstackError
 from navstack.experience import ExperienceStore, FreeLabeller, bump_example
 from navstack.geometry import Pose
-from navstack.grid import OccupancyGrid
+from navstack.grid import OccupancyGrid, sample_grid_xy
 from navstack.memory import LayerMemory, Memory
 from navstack.observations import Bump, Command, LaserObservation, Observation
 from navstack.planning.dijkstra import DijkstraPlanner, PlanResult
@@ -257,8 +257,32 @@ class Navigator:
         if not self.backup.active:
             return True
         v = self.backup.step(self.now, interrupted=bool(self._pending))
+        if v is not None and self._backing_into_obstacle(v):
+            # Nav2's BackUp checks the costmap ahead of its motion too: a back-up that would
+            # bring the body onto a known obstacle (the wall behind, the other side's bump
+            # mark) ends here instead of bumping into it and backing up the other way.
+            self.backup.cancel()
+            v = None
         self._cmd = (0.0 if v is None else v, 0.0, True)
         return v is None
+
+    def _backing_into_obstacle(self, v: float) -> bool:
+        """Whether moving at linear speed ``v`` (signed along the heading) for one more step
+        and a cell would take the robot's centre closer to a LETHAL cell than its radius and a
+        cell, and closer than it is now by more than half a cell (distances are read at cell
+        centres: backing obliquely away from the mark just laid must not read as approaching
+        it)."""
+        if v == 0.0:
+            return False
+        master = self.costmap.master
+        info = master.info
+        clear = self.controller.clearance(master.costs, info)
+        x, y, th = self.pose
+        step = math.copysign(abs(v) / self.config.smoother.rate_hz + info.resolution, v)
+        ahead = (x + step * math.cos(th), y + step * math.sin(th))
+        d = sample_grid_xy(clear, info, np.array([x, ahead[0]]), np.array([y, ahead[1]]), np.inf)
+        near = d[1] < self.controller.robot_radius + info.resolution
+        return bool(near and d[1] < d[0] - 0.5 * info.resolution)
 
     def request_replan(self) -> None:
         self._replan = True

@@ -21,7 +21,9 @@ class BackUp:
     """Moves straight away from what was hit along a ruckig jerk-limited profile.
 
     Backwards after a bump in front, forwards after one behind; ``backup_distance`` at up to
-    ``backup_speed``, with the smoother's linear acceleration and jerk limits.
+    ``backup_speed``, with the smoother's linear acceleration and jerk limits. The navigator
+    ends it early (:meth:`cancel`) when the costmap shows an obstacle in the way, as Nav2's
+    BackUp checks the costmap ahead of its motion.
     """
 
     def __init__(self, *, params: BehaviorParams, smoother: SmootherParams) -> None:
@@ -49,6 +51,10 @@ class BackUp:
             dt=1.0 / self.smoother.rate_hz,
         )
         self._start = now
+
+    def cancel(self) -> None:
+        """End the back-up now (the way out is blocked)."""
+        self._profile = None
 
     def step(self, now: float, *, interrupted: bool = False) -> float | None:
         """The linear speed to command at ``now``, or None once done (or ``interrupted`` by a

@@ -61,6 +61,10 @@ class Case:
     hidden: np.ndarray  # bool: collidable cells the laser does not see
     reachable: np.ndarray  # bool: cells the robot centre can truly reach
     oracle: OccupancyGrid  # the true footprints as a map
+    #: bool: collidable cells of objects the laser sees no part of (a low bed, a frameless
+    #: glass partition): nothing in the map to predict them from. Glass panes set in walls and
+    #: framed glass doors are parts of objects it sees. None when unknown (a case from files).
+    unseen: np.ndarray | None = None
 
 
 def world_case(world: World, *, resolution: float = 0.05, robot: RobotSpec = RobotSpec()) -> Case:
@@ -69,14 +73,23 @@ def world_case(world: World, *, resolution: float = 0.05, robot: RobotSpec = Rob
     info = grid.info
     obstacles = obstacle_cells(world, info, robot)
     seen = [p for p in world.parts() if p.laser_visible(robot.laser.height)]
+    unseen = [
+        p
+        for item in world.items
+        if not any(q.laser_visible(robot.laser.height) for q in item.parts)
+        for p in item.parts
+        if p.robot_collidable(robot.body_z_min, robot.body_z_max)
+    ]
     oracle = OccupancyGrid(info=info, data=np.where(obstacles, 1.0, 0.0), meta={"kind": "oracle"})
+    hidden = obstacles & ~rasterize(seen, info)
     return Case(
         name=world.name,
         grid=grid,
         truth=collision_labels(world, info, robot),
-        hidden=obstacles & ~rasterize(seen, info),
+        hidden=hidden,
         reachable=reachable_free(world, info, obstacles, robot),
         oracle=oracle,
+        unseen=rasterize(unseen, info) & hidden,
     )
 
 
@@ -157,21 +170,28 @@ class _Pool:
 
     y: list
     hidden: list
+    seen_object: list
     near: list
     scores: dict
 
     @classmethod
     def empty(cls) -> _Pool:
-        return cls([], [], [], {"occupancy_only": [], "network": [], "layer": []})
+        return cls([], [], [], [], {"occupancy_only": [], "network": [], "layer": []})
 
 
 def _metrics(
-    y: np.ndarray, s: np.ndarray, hidden: np.ndarray, near: np.ndarray, t: float
+    y: np.ndarray,
+    s: np.ndarray,
+    hidden: np.ndarray,
+    seen_object: np.ndarray,
+    near: np.ndarray,
+    t: float,
 ) -> dict[str, float]:
     p5, r5 = precision_recall_at(y, s, 0.5)
     pt, rt = precision_recall_at(y, s, t)
     pred = s > t
     hid = y.astype(bool) & hidden
+    hid_seen = hid & seen_object
     return {
         "precision": p5,
         "recall": r5,
@@ -182,6 +202,11 @@ def _metrics(
         ),
         "hidden_recall_at_threshold": float(
             np.count_nonzero(pred & hid) / max(np.count_nonzero(hid), 1)
+        ),
+        # the part of it a map-only model can know of: hidden cells of objects the laser
+        # sees some part of (a table top over its legs), not of objects it never sees
+        "hidden_seen_object_recall_at_threshold": float(
+            np.count_nonzero(pred & hid_seen) / max(np.count_nonzero(hid_seen), 1)
         ),
         "ap": average_precision(y, s),
         "ece": expected_calibration_error(s, y),
@@ -232,8 +257,10 @@ def evaluate_cases(
             "oracle": _forbidden(plain, case.oracle, reach),
         }
         hidden = case.hidden[valid]
+        seen_object = ~case.unseen[valid] if case.unseen is not None else np.ones_like(hidden)
         pool.y.append(y)
         pool.hidden.append(hidden)
+        pool.seen_object.append(seen_object)
         pool.near.append(near)
         for k, v in scores.items():
             pool.scores[k].append(v)
@@ -245,12 +272,19 @@ def evaluate_cases(
                 "valid_cells": int(y.size),
                 "collision_cells": int(y.sum()),
                 "hidden_collision_cells": int(np.count_nonzero(y.astype(bool) & hidden)),
-                **{k: _metrics(y, v, hidden, near, threshold) for k, v in scores.items()},
+                "unseen_object_collision_cells": None
+                if case.unseen is None
+                else int(np.count_nonzero(y.astype(bool) & hidden & ~seen_object)),
+                **{
+                    k: _metrics(y, v, hidden, seen_object, near, threshold)
+                    for k, v in scores.items()
+                },
                 "forbidden_floor": floor,
             }
         )
     y = np.concatenate(pool.y)
     hidden = np.concatenate(pool.hidden)
+    seen_object = np.concatenate(pool.seen_object)
     near = np.concatenate(pool.near)
     return {
         "label": label,
@@ -259,8 +293,11 @@ def evaluate_cases(
         "valid_cells": int(y.size),
         "collision_cells": int(y.sum()),
         "hidden_collision_cells": int(np.count_nonzero(y.astype(bool) & hidden)),
+        "unseen_object_collision_cells": None
+        if any(case.unseen is None for case in cases)
+        else int(np.count_nonzero(y.astype(bool) & hidden & ~seen_object)),
         **{
-            k: _metrics(y, np.concatenate(v), hidden, near, threshold)
+            k: _metrics(y, np.concatenate(v), hidden, seen_object, near, threshold)
             for k, v in pool.scores.items()
         },
         "forbidden_floor": {
@@ -335,6 +372,13 @@ def format_scores(result: dict) -> str:
         f"{result['hidden_collision_cells']} of {result['collision_cells']} collision cells "
         "hidden from the laser)"
     )
+    unseen = result.get("unseen_object_collision_cells")
+    if unseen is not None:
+        rows.append(
+            f"{unseen} of the hidden collision cells are on objects the laser sees no part of; "
+            "hidden recall at the threshold on the others: learned layer "
+            f"{100 * lay['hidden_seen_object_recall_at_threshold']:.1f}%"
+        )
     return "\n".join(rows)
 
 

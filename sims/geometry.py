@@ -51,6 +51,23 @@ class Part:
         a = np.linspace(0.0, 2.0 * math.pi, circle_segments, endpoint=False)
         return np.stack([cx + self.radius * np.cos(a), cy + self.radius * np.sin(a)], axis=1)
 
+    def distance(self, x: float, y: float) -> float:
+        """Metres from the world point (x, y) to this part's outline (0 inside it)."""
+        q = np.array([x, y], dtype=np.float64)
+        if self.kind == "circle":
+            return max(0.0, float(np.hypot(*(q - np.asarray(self.points[0])))) - self.radius)
+        a = np.asarray(self.points, dtype=np.float64)
+        ab = np.roll(a, -1, axis=0) - a
+        t = np.clip(((q - a) * ab).sum(axis=1) / np.maximum((ab * ab).sum(axis=1), 1e-18), 0, 1)
+        edge = float(np.min(np.linalg.norm(a + t[:, None] * ab - q, axis=1)))
+        # inside a convex polygon (of some area): on the same side of every edge
+        area = 0.5 * abs(float(np.sum(a[:, 0] * ab[:, 1] - a[:, 1] * ab[:, 0])))
+        if len(a) < 3 or area < 1e-12:
+            return edge
+        cross = ab[:, 0] * (q[1] - a[:, 1]) - ab[:, 1] * (q[0] - a[:, 0])
+        inside = bool(np.all(cross >= 0) or np.all(cross <= 0))
+        return 0.0 if inside else edge
+
     def bbox(self) -> tuple[float, float, float, float]:
         """(x_min, y_min, x_max, y_max) of the part."""
         if self.kind == "circle":

@@ -7,6 +7,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,3 +159,87 @@ def test_table1_adds_the_papers_checkpoint_when_given_one(smoke: Path, tmp_path:
     doc = json.loads((tmp_path / "table1.json").read_text())
     assert doc["rows"][-1]["method"] == "paper's published checkpoint"
     assert 0.0 < doc["rows"][-1]["ap"] <= 1.0
+
+
+def _outside(part, gap: float = 0.01) -> tuple[float, float]:
+    """A point ``gap`` m outside the middle of a polygon part's first edge."""
+    pts = np.asarray(part.vertices())
+    a, b = pts[0], pts[1]
+    mid, edge = (a + b) / 2, b - a
+    normal = np.array([edge[1], -edge[0]]) / np.hypot(*edge)
+    if np.dot(normal, mid - pts.mean(axis=0)) < 0:
+        normal = -normal
+    x, y = mid + gap * normal
+    return float(x), float(y)
+
+
+def test_bump_objects_classes_bumps_by_what_the_map_shows() -> None:
+    from sims.robot import RobotSpec
+    from sims.worlds import generate_world
+
+    mod, robot = _load("bump_objects"), RobotSpec()
+    found = set()
+    for category, seed in (("bedroom", 201), ("bathroom", 300), ("kitchen", 201)):
+        world = generate_world(category, seed)
+        everything = [p for it in world.items for p in it.parts] + list(world.walls)
+        for item in world.items:
+            seen = any(p.laser_visible(robot.laser.height) for p in item.parts)
+            for part in item.parts:
+                if part.kind != "polygon" or not part.robot_collidable(
+                    robot.body_z_min, robot.body_z_max
+                ):
+                    continue
+                x, y = _outside(part)
+                others = [
+                    q
+                    for q in everything
+                    if q is not part and q.robot_collidable(robot.body_z_min, robot.body_z_max)
+                ]
+                if min(q.distance(x, y) for q in others) < 0.05:
+                    continue  # touching furniture: the nearest part is ambiguous
+                expected = (
+                    "glass"
+                    if part.transparent
+                    else "seen"
+                    if part.laser_visible(robot.laser.height)
+                    else "hidden part"
+                    if seen
+                    else "nothing seen"
+                )
+                cls, oid, name = mod.classify(world, robot, x, y)
+                assert (cls, name) == (expected, part.name), (world.name, item.type)
+                assert oid.startswith(item.type + "#")
+                found.add(cls)
+    assert found == set(mod.CLASSES)
+
+
+def test_bump_objects_counts_first_contacts_and_repeats(tmp_path: Path) -> None:
+    from sims.robot import RobotSpec
+    from sims.worlds import generate_world
+
+    mod = _load("bump_objects")
+    world = generate_world("bathroom", 300)
+    wall = [0.0, world.height / 2, 0.0]
+    robot = RobotSpec()
+    assert mod.classify(world, robot, *wall[:2])[0] == "seen"
+    for config in ("bumper", "learned"):
+        folder = tmp_path / "out" / "tasks" / config
+        folder.mkdir(parents=True)
+        base = {"category": "bathroom", "world_seed": 300, "outcome": "goal"}
+        hits = [wall, wall, wall] if config == "bumper" else [wall]
+        recs = [
+            {"request": 1},
+            {**base, "collision_points": hits},
+            {**base, "collision_points": []},
+        ]
+        (folder / "bathroom_300.jsonl").write_text("\n".join(json.dumps(r) for r in recs) + "\n")
+    argv = ["--out", str(tmp_path / "out"), "--configs", "bumper", "learned"]
+    assert mod.main([*argv, "--results", str(tmp_path / "res")]) == 0
+    doc = json.loads((tmp_path / "res" / "bump_objects.json").read_text())
+    bumper, learned = doc["configs"]["bumper"], doc["configs"]["learned"]
+    assert bumper["runs"] == learned["runs"] == 2
+    assert bumper["bumps"]["seen"] == 3 and bumper["first_contacts"]["seen"] == 1
+    assert learned["bumps"]["seen"] == 1 and sum(learned["bumps"].values()) == 1
+    assert "| bumper | 2 | 1.500 |" in (tmp_path / "res" / "bump_objects.md").read_text()
+    with pytest.raises(SystemExit, match="no task files"):
+        mod.main(["--out", str(tmp_path / "out"), "--configs", "oracle"])

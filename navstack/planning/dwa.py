@@ -26,8 +26,11 @@ round robot on an inflated costmap. ``footprint_check='footprint'`` also checks 
 disc of the robot (perimeter included): no LETHAL cell centre may lie within ``robot_radius``
 of the pose's cell centre (a distance transform of the lethal cells, cached per costmap), for
 costmaps whose inflation is smaller than the robot. A robot that already stands in inscribed
-space (after a bump) may leave it: then only LETHAL poses (and, for the footprint check, lethal
-cells inside the disc) invalidate a rollout.
+space (after a bump) may leave it: then LETHAL poses (and, for the footprint check, lethal
+cells inside the disc) invalidate a rollout, and so do a pose closer to a LETHAL cell than
+the start by half a cell (until it is out; when a LETHAL cell lies within the robot's radius)
+and a pose back in inscribed space once out: leaving one obstacle's inscribed space never
+licenses driving into the obstacle beside it (unless no moving rollout would be left).
 
 Before sampling, a rotation shim (Nav2 RotationShimController) turns the robot in place while
 the path direction (towards the path point ``forward_sampling_distance`` ahead) is more than
@@ -240,7 +243,8 @@ class DwaController:
             raise ConfigError(f"robot_radius must be > 0, got {robot_radius!r}")
         self.params = params if params is not None else DwaParams()
         self.robot_radius = float(robot_radius)
-        self._disc_cache: tuple[np.ndarray, float, np.ndarray] | None = None
+        #: (costs, resolution, metres from each cell centre to the nearest LETHAL one)
+        self._clearance_cache: tuple[np.ndarray, float, np.ndarray] | None = None
         #: ((path shape, bytes, resolution), dense, arc, yaws) of the last call: the global
         #: path changes only on a replan, the controller runs every cycle.
         self._path_cache: tuple[Any, np.ndarray, np.ndarray, np.ndarray | None] | None = None
@@ -456,6 +460,22 @@ class DwaController:
             disc[inside] = hit[rc[inside, 0], rc[inside, 1]]
             blocked |= disc.reshape(blocked.shape)
         if escaping:
+            # Out of inscribed space a rollout may not come back into it, and before that it
+            # may not come closer (by half a cell: distances are read at cell centres) to a
+            # LETHAL cell within the robot's radius than it starts: leaving one mark's
+            # inscribed space is no licence to drive into the obstacle beside it. Where that
+            # leaves no moving rollout (a robot facing its mark with a high min_vel_x), the
+            # plain escape rule stands.
+            inside = (c == INSCRIBED_INFLATED_OBSTACLE) | (c == LETHAL_OBSTACLE)
+            left = np.logical_or.accumulate(~inside, axis=1)
+            stricter = blocked | (left & inside)
+            clear = self.clearance(costs, info)
+            d = sample_grid_xy(clear, info, traj[:, :, 0], traj[:, :, 1], np.inf)
+            if d[0, 0] <= self.robot_radius + info.resolution:
+                stricter |= ~left & (d[:, 1:] < d[:, :1] - 0.5 * info.resolution)
+            moving = np.abs(traj[:, -1, :2] - traj[:, 0, :2]).max(axis=1) > 1e-9
+            if (~stricter.any(axis=1) & moving).any():
+                blocked = stricter
             norm = np.where(unknown, 0.0, np.minimum(c, MAX_NON_OBSTACLE) / MAX_NON_OBSTACLE)
             # Leaving inscribed space: score by where the rollout ends, so leaving wins.
             norm = np.where(c >= INSCRIBED_INFLATED_OBSTACLE, 1.0, norm)
@@ -464,19 +484,23 @@ class DwaController:
         top = np.where(unknown, 0, np.minimum(c, MAX_NON_OBSTACLE)).max(axis=1)
         return ~blocked.any(axis=1), top / MAX_NON_OBSTACLE
 
-    def _disc_hits(self, costs: np.ndarray, info: Any) -> np.ndarray:
-        """(rows, cols) bool: a LETHAL cell centre lies within robot_radius of the cell centre."""
-        cache = self._disc_cache
+    def clearance(self, costs: np.ndarray, info: Any) -> np.ndarray:
+        """(rows, cols) float64: metres from each cell centre to the nearest LETHAL cell
+        centre (inf without one); cached per costmap."""
+        cache = self._clearance_cache
         if cache is not None and cache[1] == info.resolution and np.array_equal(cache[0], costs):
             return cache[2]
         lethal = costs == LETHAL_OBSTACLE
         if lethal.any():
             d = ndimage.distance_transform_edt(~lethal) * info.resolution
-            hit = d <= self.robot_radius
         else:
-            hit = np.zeros(costs.shape, dtype=bool)
-        self._disc_cache = (costs.copy(), info.resolution, hit)
-        return hit
+            d = np.full(costs.shape, np.inf)
+        self._clearance_cache = (costs.copy(), info.resolution, d)
+        return d
+
+    def _disc_hits(self, costs: np.ndarray, info: Any) -> np.ndarray:
+        """(rows, cols) bool: a LETHAL cell centre lies within robot_radius of the cell centre."""
+        return self.clearance(costs, info) <= self.robot_radius
 
     def _update_oscillation(self, x: float, y: float, th: float) -> None:
         """Clear a recorded sign flip once the robot moved or turned far enough since it."""

@@ -170,6 +170,7 @@ def test_evaluate_split_scores_the_model_and_occupancy_only(pipeline):
     result = evaluate_split(pipeline["model"], "test", worlds=TEST_WORLDS, progress=False)
     assert result["split"] == "test" and result["cases"] == 1
     assert 0 < result["hidden_collision_cells"] <= result["collision_cells"]
+    assert 0 <= result["unseen_object_collision_cells"] <= result["hidden_collision_cells"]
     assert result["collision_cells"] < result["valid_cells"]
     for method in ("occupancy_only", "network", "layer"):
         assert set(result[method]) == {
@@ -179,6 +180,7 @@ def test_evaluate_split_scores_the_model_and_occupancy_only(pipeline):
             "recall_at_threshold",
             "precision_1cell_at_threshold",
             "hidden_recall_at_threshold",
+            "hidden_seen_object_recall_at_threshold",
             "ap",
             "ece",
         }

@@ -116,6 +116,41 @@ def test_after_a_bump_the_robot_backs_up_about_the_backup_distance(bumped, bumpe
     assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(0.3, abs=0.03)
 
 
+def test_a_back_up_stops_short_of_a_wall_behind_instead_of_bumping_into_it(bumper_config):
+    # 0.15 m between the robot's back and the west wall's face (x = 0.1) when it bumps ahead:
+    # half the back-up distance. Blind, it would back into the wall (and then bump forwards).
+    pose = (0.1 + RADIUS + 0.15, 1.5, 0.0)
+    nav = Navigator(config=bumper_config, occupancy=room())
+    log = drive(nav, GOAL, pose=pose, bump_at=0.0, time_limit=60.0)
+    replan = next(t for t, name in nav.state.fired if name == "Replan")
+    backing = [entry for entry in log if entry[0] < replan]
+    backed = sum(v * DT for _, _, v, _ in backing)
+    assert -0.15 < backed < -0.05  # it did back away from the bump, and stopped early
+    assert min(p[0] for _, p, _, _ in log) - RADIUS > 0.1  # never onto the wall
+    assert nav.state.status == "succeeded"
+
+
+@pytest.mark.parametrize("angle", [0.0, 60.0, 75.0, 85.0])
+def test_a_back_up_on_open_floor_goes_the_whole_way_whatever_the_bump_angle(bumper_config, angle):
+    # The mark just laid is within the robot's radius: backing away from it obliquely changes
+    # the distance little, and that must not read as backing into it.
+    nav = Navigator(config=bumper_config, occupancy=room())
+    pose = (2.5, 1.5, 0.0)
+    nav.set_goal(GOAL)
+    a = math.radians(angle)
+    h = (math.cos(a), math.sin(a))
+    bump = Bump(time=0.0, point=(pose[0] + RADIUS * h[0], pose[1] + RADIUS * h[1]), direction=h)
+    t, v, backed = 0.0, 0.0, 0.0
+    cmd = nav.step(Observation(time=t, pose=pose, velocity=(0.0, 0.0), bumps=(bump,)))
+    while "Replan" not in [name for _, name in nav.state.fired] and t < 10.0:
+        v = cmd.v
+        backed += v * DT
+        pose = (pose[0] + v * DT, pose[1], 0.0)
+        t = round(t + DT, 6)
+        cmd = nav.step(Observation(time=t, pose=pose, velocity=(v, 0.0)))
+    assert backed == pytest.approx(-bumper_config.behavior.backup_distance, abs=0.03)
+
+
 def test_the_bump_reaction_fires_stop_record_mark_backup_replan_in_order(bumped):
     nav, _, _ = bumped
     names = [name for _, name in nav.state.fired]

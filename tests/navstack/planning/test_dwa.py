@@ -207,3 +207,31 @@ def test_a_one_point_path_away_from_the_robot_drives_towards_it(path) -> None:
     ctl = DwaController(robot_radius=RADIUS)
     res = ctl.compute((1.0, 2.0, 0.0), (0.0, 0.0), np.array(path), (costs, info))
     assert res.ok and res.v > 0.0
+
+
+def test_a_robot_escaping_one_obstacle_is_not_let_into_the_one_beside_it() -> None:
+    # Just bumped: a mark 0.225 m behind (the robot is in its inscribed space) and a wall face
+    # 0.6 m ahead. Leaving the mark's inscribed space is allowed; coming closer to the mark, or
+    # driving on into the wall's inscribed space once out, is not (before, only LETHAL cells
+    # blocked an escaping rollout, so it could drive into the obstacle beside it).
+    info = GridInfo(resolution=RES, width=80, height=80)
+    occ = np.zeros(info.shape, bool)
+    occ[:, 50:] = True  # wall face at x = 2.5 m
+    occ[40, 33] = True  # the mark, centre (1.675, 2.025)
+    costs = inflate(occ)
+    ctl = DwaController(robot_radius=RADIUS)
+
+    def rollout(xs) -> np.ndarray:
+        xs = np.asarray(xs, dtype=float)
+        return np.stack([xs, np.full_like(xs, 2.025), np.zeros_like(xs)], axis=-1)[None]
+
+    start = 1.9
+    assert costs[40, 38] == 253  # escaping
+    away = rollout(np.linspace(start, 2.1, 8))  # out of the mark's space, short of the wall's
+    deeper = rollout(np.linspace(start, 1.8, 8))  # towards the mark
+    through = rollout(np.linspace(start, 2.35, 8))  # out, then into the wall's inscribed space
+    valid, _ = ctl._check(np.concatenate([away, deeper, through]), costs, info)
+    assert valid.tolist() == [True, False, False]
+    # with no moving way out under that rule, the plain escape rule stands (no trap)
+    valid, _ = ctl._check(np.concatenate([deeper, through]), costs, info)
+    assert valid.tolist() == [True, True]
