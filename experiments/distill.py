@@ -1,6 +1,6 @@
 """A single-pass student of the bundled network: distil, calibrate, compare, ship.
 
-    python experiments/distill.py                 # about 20 minutes on a 2-core machine
+    python experiments/distill.py                 # about 10 minutes on a 2-core machine
     python experiments/distill.py --smoke --results /tmp/d --out /tmp/d/student   # seconds
 
 The teacher (the bundled dilated FCN, or ``--teacher``) segments the training split's maps at
@@ -90,10 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--per-category",
         type=int,
-        default=common.Scale.per_category,
+        default=28,
         help="training worlds per category whose maps are distilled on",
     )
-    ap.add_argument("--steps", type=int, default=1500)
+    ap.add_argument("--steps", type=int, default=4500)
     ap.add_argument("--batch-size", type=int, default=4)
     ap.add_argument("--crop", type=int, default=96)
     ap.add_argument("--out", default=str(DEFAULT_OUT))
@@ -215,7 +215,9 @@ def main(argv: list[str] | None = None) -> int:
             " --smoke"
             if args.smoke
             else f" --steps {params.steps} --batch-size {params.batch_size} --crop {params.crop}"
+            f" --per-category {per_cat}"
         )
+        + (f" --teacher {args.teacher}" if args.teacher else "")
         + "`",
     ]
     common.write_results(Path(args.results), "distill", doc, lines)
