@@ -24,6 +24,7 @@ import numpy as np
 from navstack.config import load_config
 from navstack.layers.learned import BUNDLED_MODEL
 from navstack.learning.calibration import reliability
+from navstack.learning.metrics import COLLISION, IGNORE
 from sims.evaluation import evaluate_cases, file_case, world_case
 from sims.worlds import generate_world, split_worlds
 
@@ -79,6 +80,8 @@ def main() -> None:
         results[folder.name] = evaluate_cases([case], args.model, config=config, label=folder.name)
     out = Path(args.results)
     out.mkdir(parents=True, exist_ok=True)
+    test_layers = _layers(args.model, config, cases_by["test"]) if "test" in cases_by else None
+    limits = _border_limits(test_layers) if test_layers is not None else None
     slim = {k: {kk: vv for kk, vv in v.items() if kk != "per_case"} for k, v in results.items()}
     for k, v in results.items():
         slim[k]["per_case"] = [
@@ -89,6 +92,8 @@ def main() -> None:
             }
             for c in v["per_case"]
         ]
+    if limits is not None:
+        slim["test"]["border_limits"] = limits
     (out / "model_report.json").write_text(
         json.dumps({"model": args.model, "results": slim}, indent=1) + "\n"
     )
@@ -121,23 +126,9 @@ def main() -> None:
         "",
         "Smallest per-map gains of the learned layer over occupancy only (AP points): "
         + ", ".join(f"{n} {100 * g:+.1f}" for g, n in worst[:5]),
-        "",
-        "command: `"
-        + shlex.join(["python", "experiments/model_report.py", *sys.argv[1:]])
-        + "`"
-        + (
-            " (the outside folders are made by `experiments/outside_check.py`, see its docstring)"
-            if args.outside
-            else ""
-        ),
     ]
-    if "test" in cases_by:
-        limits = _border_limits(args.model, config, cases_by["test"])
-        slim["test"]["border_limits"] = limits
-        (out / "model_report.json").write_text(
-            json.dumps({"model": args.model, "results": slim}, indent=1) + "\n"
-        )
-        lines[-2:-2] = [
+    if limits is not None:
+        lines += [
             "",
             "What bounds the hidden-cell recall (test split; hidden collision cells of objects "
             "the laser sees some part of): the network's own output exceeds 0.5 at "
@@ -149,40 +140,61 @@ def main() -> None:
             "of one: the network finds the borders to within a cell, so no calibrated score of "
             "a single cell passes 0.5 with confidence.",
         ]
+    lines += [
+        "",
+        "command: `"
+        + shlex.join(["python", "experiments/model_report.py", *sys.argv[1:]])
+        + "`"
+        + (
+            " (the outside folders are made by `experiments/outside_check.py`, see its docstring)"
+            if args.outside
+            else ""
+        ),
+    ]
     (out / "model_report.md").write_text("\n".join(lines) + "\n")
-    if "test" in cases_by:
-        _reliability(args.model, config, cases_by["test"], out / "reliability.png")
+    if test_layers is not None:
+        _reliability(test_layers, out / "reliability.png")
     print("\n".join(lines))
 
 
-def _border_limits(model: str, config, cases) -> dict[str, float]:
-    """How the network's raw output sits on the hidden borders of seen objects, and how often
-    its most confident free-map cells are collision cells (the label noise at borders)."""
-    import scipy.ndimage as ndi
-
+def _layers(model: str, config, cases) -> list[tuple]:
+    """(case, network probabilities, learned-layer scores) of each case, the model run as
+    ``config``'s learned layer (the segmentation comes from the cache evaluate_cases filled)."""
     from navstack.config import build_costmap
-    from navstack.grid import OCCUPIED
     from navstack.layers.learned import LearnedLayer
     from sims.evaluation import learned_config
 
     cfg = learned_config(model, config)
-    hid = above = near = top = top_hit = top_near = 0
+    out = []
     for case in cases:
         lc = build_costmap(cfg, case.grid)
         layer = next(la for la in lc.layers if isinstance(la, LearnedLayer))
-        raw = np.nan_to_num(layer.probabilities, nan=0.0)
-        border = (case.truth == 1) & case.hidden
+        out.append((case, layer.probabilities, layer.scores))
+    return out
+
+
+def _border_limits(layers: list[tuple]) -> dict[str, float]:
+    """How the network's raw output sits on the hidden borders of seen objects, and how often
+    its most confident free-map cells are collision cells (the label noise at borders)."""
+    import scipy.ndimage as ndi
+
+    from navstack.grid import OCCUPIED
+
+    eight = np.ones((3, 3), dtype=bool)
+    hid = above = near = top = top_hit = top_near = 0
+    for case, probabilities, _ in layers:
+        raw = np.nan_to_num(probabilities, nan=0.0)
+        collision = case.truth == COLLISION
+        border = collision & case.hidden
         if case.unseen is not None:
             border &= ~case.unseen
         hid += int(border.sum())
         above += int((border & (raw > 0.5)).sum())
-        near += int((border & ndi.binary_dilation(raw > 0.5, structure=np.ones((3, 3)))).sum())
-        sure = (raw > 0.97) & (case.truth != -1) & (case.grid.trinary() != OCCUPIED)
+        near += int((border & ndi.binary_dilation(raw > 0.5, structure=eight)).sum())
+        sure = (raw > 0.97) & (case.truth != IGNORE) & (case.grid.trinary() != OCCUPIED)
         top += int(sure.sum())
-        top_hit += int((sure & (case.truth == 1)).sum())
-        top_near += int(
-            (sure & ndi.binary_dilation(case.truth == 1, structure=np.ones((3, 3)))).sum()
-        )
+        top_hit += int((sure & collision).sum())
+        top_near += int((sure & ndi.binary_dilation(collision, structure=eight)).sum())
     return {
         "hidden_raw_above_half": above / max(hid, 1),
         "hidden_raw_above_half_within_one_cell": near / max(hid, 1),
@@ -191,26 +203,19 @@ def _border_limits(model: str, config, cases) -> dict[str, float]:
     }
 
 
-def _reliability(model: str, config, cases, path: Path) -> None:
+def _reliability(layers: list[tuple], path: Path) -> None:
     """The learned layer's score on the test split: collision rate per score bin."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from navstack.config import build_costmap
-    from navstack.layers.learned import LearnedLayer
-    from sims.evaluation import learned_config
-
-    cfg = learned_config(model, config)
     ys, ss, rs = [], [], []
-    for case in cases:
-        lc = build_costmap(cfg, case.grid)
-        layer = next(la for la in lc.layers if isinstance(la, LearnedLayer))
-        valid = case.truth != -1
-        ys.append(case.truth[valid] == 1)
-        ss.append(np.nan_to_num(layer.scores[valid], nan=0.5))
-        rs.append(np.nan_to_num(layer.probabilities[valid], nan=0.5))
+    for case, probabilities, scores in layers:
+        valid = case.truth != IGNORE
+        ys.append(case.truth[valid] == COLLISION)
+        ss.append(np.nan_to_num(scores[valid], nan=0.5))
+        rs.append(np.nan_to_num(probabilities[valid], nan=0.5))
     y = np.concatenate(ys)
     fig, ax = plt.subplots(figsize=(5, 5))
     ax.plot([0, 1], [0, 1], ":", color="grey")

@@ -520,9 +520,8 @@ def segment_window(
         device=device,
         dtype=dtype,
         tile=tile,
-        known_only=True,
+        known_only=True,  # unknown cells are NaN at every heading, so in the maximum too
     ).max(axis=0)
-    probs[_unknown(t[win.slices])] = np.nan
     return probs
 
 
