@@ -145,10 +145,10 @@ def measure(
 
 def bundled_model() -> CollisionNet:
     """The network the learned layer uses by default (navstack/data/models/)."""
-    from navstack.layers.learned import BUNDLED_MODEL
+    from navstack.layers.learned import PAPER_MODEL
     from navstack.learning.checkpoint import load_checkpoint
 
-    model, _ = load_checkpoint(BUNDLED_MODEL)
+    model, _ = load_checkpoint(PAPER_MODEL)
     return model
 
 

@@ -1,6 +1,7 @@
 # navstack stack config with the learned-collision layer (the paper's method as a plugin).
 #
-# The learned layer segments the static map with the collision network at 8 orientations:
+# The learned layer segments the static map with the collision network (the bundled single-pass
+# student of the paper's network; configs/learned_paper_network.yaml runs the paper's own):
 # table tops, chair seats, overhangs and glass the laser never saw. A prediction is not a wall:
 # only cells above `threshold` are LETHAL; below it, a graded cost steers the planner around
 # likely collisions, and what the robot finds on its way proves cells free (swept) or confirms
@@ -19,11 +20,12 @@ costmap:
       track_unknown_space: true
     - name: learned_layer
       type: learned
-      model: null                # null = the bundled model (navstack/data/models/)
+      model: null                # null = the bundled student (navstack/data/models/student_96)
       orientations: 8
-      # The score is a calibrated collision probability (navstack evaluate: ECE ~2%; the
-      # bundled model's never exceeds 0.53); cells the map shows occupied score above every
-      # prediction. Settings chosen on the validation split's benchmark pairs.
+      # The score is a calibrated collision probability (navstack evaluate: ECE ~2%); cells
+      # the map shows occupied score above every prediction. Settings chosen on the validation
+      # split's benchmark pairs (with the paper's network; the student on them: 94.7 % success,
+      # 0.197 collisions per run, against 92.0 % and 0.200).
       threshold: 0.5             # LETHAL only where a collision is more likely than not
       graded: true               # below it, a cost in the robot's C-space the planner avoids
       graded_min: 0.3            #   when it can and crosses when it must

@@ -85,6 +85,8 @@ def _distill_to(
 
 
 def main(argv: list[str] | None = None) -> int:
+    from navstack.learning.models import StudentNet
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--teacher", default=None, help="teacher checkpoint (default: bundled)")
     ap.add_argument(
@@ -96,6 +98,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=4500)
     ap.add_argument("--batch-size", type=int, default=4)
     ap.add_argument("--crop", type=int, default=96)
+    ap.add_argument(
+        "--widths",
+        default=",".join(map(str, StudentNet.WIDTHS)),
+        help="the student's six convolution widths, comma-separated",
+    )
     ap.add_argument("--out", default=str(DEFAULT_OUT))
     ap.add_argument(
         "--retrain",
@@ -110,18 +117,27 @@ def main(argv: list[str] | None = None) -> int:
     import dataclasses
 
     from navstack.config import load_config
-    from navstack.layers.learned import BUNDLED_MODEL
+    from navstack.errors import ConfigError
+    from navstack.layers.learned import PAPER_MODEL
     from navstack.learning.checkpoint import load_checkpoint
     from navstack.learning.distill import DistillParams
     from sims.evaluation import evaluate_cases, world_case
     from sims.worlds import generate_world, split_worlds
 
-    teacher_dir = Path(args.teacher or BUNDLED_MODEL)
+    teacher_dir = Path(args.teacher or PAPER_MODEL)
     teacher, tcfg = load_checkpoint(teacher_dir)
     res = float(tcfg.resolution)
-    params = DistillParams(
-        steps=args.steps, batch_size=args.batch_size, crop=args.crop, bf16=common.probe_bf16()
-    )
+    try:
+        widths = tuple(int(w) for w in args.widths.split(","))
+        params = DistillParams(
+            steps=args.steps,
+            batch_size=args.batch_size,
+            crop=args.crop,
+            widths=widths,
+            bf16=common.probe_bf16(),
+        )
+    except (ValueError, ConfigError) as e:
+        ap.error(f"--widths {args.widths}: {e}")
     per_cat, test_limit = args.per_category, None
     if args.smoke:
         params = dataclasses.replace(params, steps=3, batch_size=1, crop=16)
@@ -132,7 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     want = {
         "teacher": teacher_dir.name,
         "distill_maps": len(worlds),
-        **{f"distill_{k}": v for k, v in dataclasses.asdict(params).items() if k != "bf16"},
+        **{
+            f"distill_{k}": list(v) if isinstance(v, tuple) else v
+            for k, v in dataclasses.asdict(params).items()
+            if k != "bf16"
+        },
     }
     have = None
     if (out / "model.pkl").exists() and not args.retrain:
@@ -215,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
             " --smoke"
             if args.smoke
             else f" --steps {params.steps} --batch-size {params.batch_size} --crop {params.crop}"
-            f" --per-category {per_cat}"
+            f" --per-category {per_cat} --widths {','.join(map(str, params.widths))}"
         )
         + (f" --teacher {args.teacher}" if args.teacher else "")
         + "`",

@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", default=str(common.RESULTS))
     args = ap.parse_args(argv)
 
-    from navstack.layers.learned import BUNDLED_MODEL
+    from navstack.layers.learned import PAPER_MODEL
     from navstack.learning.checkpoint import load_checkpoint
     from navstack.learning.online import OnlineParams, fine_tune
     from navstack.learning.segmentation import segment_map
@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
 
     starts = [("simulation-trained (as retrained)", base, res)]
     if not args.smoke:
-        bundled, cfg_b = load_checkpoint(args.bundled or BUNDLED_MODEL)
+        bundled, cfg_b = load_checkpoint(args.bundled or PAPER_MODEL)
         starts.append(("bundled model", bundled, float(cfg_b.resolution)))
     online = {}
     for label, model, mres in starts:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from navstack.config import load_config
-from navstack.layers.learned import BUNDLED_MODEL
+from navstack.layers.learned import PAPER_MODEL
 from navstack.learning.calibration import reliability
 from navstack.learning.metrics import COLLISION, IGNORE
 from sims.evaluation import evaluate_cases, file_case, world_case
@@ -57,7 +57,7 @@ def _seen_recall(result: dict) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--model", default=str(BUNDLED_MODEL))
+    ap.add_argument("--model", default=str(PAPER_MODEL))
     ap.add_argument("--config", default=str(ROOT / "configs" / "learned.yaml"))
     ap.add_argument("--splits", nargs="+", default=["val", "test", "new"])
     ap.add_argument("--outside", nargs="*", default=[], help="outside-check output folders")

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from navstack.config import load_config
-from navstack.layers.learned import BUNDLED_MODEL, LearnedLayer
+from navstack.layers.learned import PAPER_MODEL, LearnedLayer
 from navstack.learning.checkpoint import load_checkpoint
 from navstack.learning.segmentation import segment_map
 from sims.evaluation import map_metrics
@@ -128,7 +128,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--world", default="fig1_office", help="fig1_office or category:seed")
     ap.add_argument("--runs", type=int, default=10)
-    ap.add_argument("--model", default=str(BUNDLED_MODEL))
+    ap.add_argument("--model", default=str(PAPER_MODEL))
     ap.add_argument("--config", default=str(ROOT / "configs" / "learned.yaml"))
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--out", default=str(ROOT / "experiments" / "results" / "online_learning"))

@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", default=str(common.RESULTS))
     args = ap.parse_args(argv)
 
-    from navstack.layers.learned import BUNDLED_MODEL
+    from navstack.layers.learned import PAPER_MODEL
     from navstack.learning.checkpoint import load_checkpoint
     from navstack.learning.models import FCNLeNet
 
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         ("dilated FCN LeNet", dilated, cfg_d.resolution, args.repeats),
     ]
     if not args.smoke:
-        bundled, cfg_b = load_checkpoint(args.bundled or BUNDLED_MODEL)
+        bundled, cfg_b = load_checkpoint(args.bundled or PAPER_MODEL)
         models.append(("dilated FCN LeNet, bundled model", bundled, cfg_b.resolution, args.repeats))
     if args.paper_checkpoint:
         paper, cfg_p = load_checkpoint(args.paper_checkpoint)

@@ -330,9 +330,9 @@ def _model_digests(config: StackConfig) -> dict[str, str]:
     for p in config.costmap.plugins:
         if p.type != "learned":
             continue
-        from navstack.layers.learned import BUNDLED_MODEL
+        from navstack.layers.learned import model_folder
 
-        folder = Path(p.params.model) if p.params.model else BUNDLED_MODEL
+        folder = model_folder(p.params)
         h = hashlib.sha256()
         for name in ("config.yml", "model.pkl"):
             f = folder / name

@@ -45,7 +45,7 @@ from navstack.errors import FieldError
 from navstack.experience import CollisionExample
 from navstack.geometry import Pose, disc_cells
 from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
-from navstack.learning import BUNDLED_MODEL
+from navstack.learning import BUNDLED_MODEL, PAPER_MODEL
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import OCCUPIED_FLOOR, layer_scores
 from navstack.limits import MAX_ONLINE_STEPS, MAX_ORIENTATIONS, check_finite_fields
@@ -54,11 +54,20 @@ if TYPE_CHECKING:
     import torch
 
 
+def model_folder(params: LearnedParams) -> Path:
+    """The checkpoint folder a learned layer with ``params`` loads."""
+    if params.model:
+        return Path(params.model)
+    return PAPER_MODEL if params.online else BUNDLED_MODEL
+
+
 @dataclass(frozen=True)
 class LearnedParams:
     """Parameters of the learned layer (``type: learned``)."""
 
-    #: Checkpoint directory (config.yml + model.pkl); None = the bundled model.
+    #: Checkpoint directory (config.yml + model.pkl); None = the bundled model (the paper's
+    #: network when ``online``: the bundled student answers for the worst heading only, and a
+    #: bump teaches one heading).
     model: str | None = None
     #: Cells whose score is above it are LETHAL (and inflated like any obstacle).
     threshold: float = 0.5
@@ -443,8 +452,16 @@ class LearnedLayer(CostLayer):
         if self._model is None:
             from navstack.learning.checkpoint import load_checkpoint
 
-            path = Path(self.params.model) if self.params.model else BUNDLED_MODEL
-            self._model, cfg = load_checkpoint(path)
+            path = model_folder(self.params)
+            model, cfg = load_checkpoint(path)
+            if self.params.online and getattr(model, "orientation_free", False):
+                raise FieldError(
+                    "online",
+                    f"{path}: a {cfg.model_type} network has no per-heading output to learn a "
+                    "bump's heading; fine-tune a per-heading network (model: null uses the "
+                    "paper's)",
+                )
+            self._model = model
             self._model_resolution = float(cfg.resolution)
             self._calibration = cfg.calibration
         return self._model

@@ -38,9 +38,14 @@ def checkpoint_config_path(directory: str | Path) -> Path:
     return path
 
 
-#: The model shipped with navstack (trained on the training split; see its MODEL_CARD.md):
-#: the learned layer's and ``navstack segment``'s default.
-BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "data" / "models" / "dilated_fcn_lenet_60"
+_MODELS = Path(__file__).resolve().parent.parent / "data" / "models"
+#: The paper's network as navstack trained it (the dilated FCN LeNet; its MODEL_CARD.md): the
+#: teacher of the bundled student, and the network online learning fine-tunes.
+PAPER_MODEL = _MODELS / "dilated_fcn_lenet_60"
+#: The default model of the learned layer and of ``navstack segment``: the single-pass student
+#: distilled from :data:`PAPER_MODEL` (within a point of its AP and hidden-cell recall, 13x
+#: faster; its MODEL_CARD.md).
+BUNDLED_MODEL = _MODELS / "student_96"
 
 _LAZY = {
     "MODEL_TYPES": "navstack.learning.models",

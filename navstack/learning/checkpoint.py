@@ -40,6 +40,7 @@ from navstack.learning.calibration import Calibration
 from navstack.learning.models import (
     MODEL_TYPES,
     CollisionNet,
+    architecture,
     build_model,
     canonical_model_type,
     check_input_size,
@@ -238,8 +239,17 @@ def _load_state(path: Path) -> dict[str, torch.Tensor]:
     return state
 
 
+def _arch(model_type: str, state: Mapping[str, torch.Tensor]) -> dict[str, Any]:
+    return architecture(model_type, {k: tuple(v.shape) for k, v in state.items()})
+
+
 def _check_state(path: Path, state: Mapping[str, torch.Tensor], config: ModelConfig) -> None:
-    want = expected_shapes(config.model_type, config.input_size)
+    arch = _arch(config.model_type, state)
+    try:
+        want = expected_shapes(config.model_type, config.input_size, **arch)
+    except ConfigError as e:
+        what = f"the tensors do not describe a {config.model_type} network"
+        raise _err(path, f"{what} ({e})") from None
     what = f"{config.model_type} with input_size {config.input_size}"
     for name in want:
         if name not in state:
@@ -272,7 +282,7 @@ def _matching_type(state: Mapping[str, torch.Tensor], config: ModelConfig) -> st
         if mt == config.model_type:
             continue
         try:
-            if expected_shapes(mt, config.input_size) == shapes:
+            if expected_shapes(mt, config.input_size, **architecture(mt, shapes)) == shapes:
                 return mt
         except ConfigError:  # a type that has no network of this input size
             continue
@@ -299,7 +309,7 @@ def load_checkpoint(
         raise _err(w_path, "missing (a checkpoint needs model.pkl, a torch state dict)")
     state = _load_state(w_path)
     _check_state(w_path, state, config)
-    model = build_model(config.model_type, config.input_size)
+    model = build_model(config.model_type, config.input_size, **_arch(config.model_type, state))
     model.load_state_dict(state, strict=True)
     model.to(device)
     model.eval()
@@ -377,7 +387,7 @@ def model_from_state(state: Mapping[str, Any], source: str = "<memory>") -> Coll
             f"{source}: expected model_type, input_size and weights ({e})"
         ) from None
     _check_state(Path(source), weights, config)
-    model = build_model(config.model_type, config.input_size)
+    model = build_model(config.model_type, config.input_size, **_arch(config.model_type, weights))
     model.load_state_dict(weights, strict=True)
     model.eval()
     return model

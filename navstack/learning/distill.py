@@ -36,8 +36,12 @@ class DistillParams:
     lr: float = 2e-3
     seed: int = 0
     bf16: bool = False
+    #: The student's six convolution widths (:class:`StudentNet`).
+    widths: tuple[int, ...] = StudentNet.WIDTHS
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "widths", tuple(self.widths))
+        StudentNet(widths=self.widths)  # ConfigError naming widths when they do not fit
         for key in ("steps", "batch_size", "crop"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"distill.{key} must be >= 1, got {getattr(self, key)}")
@@ -90,7 +94,7 @@ def distill(
     weights /= weights.sum()
     with torch.random.fork_rng():
         torch.manual_seed(params.seed)
-        model = StudentNet()
+        model = StudentNet(widths=params.widths)
     opt = torch.optim.Adam(model.parameters(), lr=params.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=params.steps)
     k, m = params.crop, params.crop + n - 1

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import difflib
 import re
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -202,22 +204,35 @@ class StudentNet(CollisionNet):
     paper): six 3 x 3 convolutions with dilations 1, 2, 4, 8, 16, 16 (receptive field
     95 cells, which covers the teacher's 60-cell window at every heading: 30 * sqrt(2) < 47)
     and two 1 x 1 layers. It sees the map unrotated and answers for the worst heading, so
-    segmentation runs it once instead of 8 times, at about 1/80 of the teacher's FLOPs per
-    cell. ``input_size`` is 96: the first input row and column are not read, so output
-    ``[u, v]`` is the pose at ``[u + 48, v + 48]`` as for the other networks."""
+    segmentation runs it once instead of 8 times. ``widths`` are the six convolutions' output
+    channels (a checkpoint's are read from its tensors). ``input_size`` is 96: the first input
+    row and column are not read, so output ``[u, v]`` is the pose at ``[u + 48, v + 48]`` as
+    for the other networks."""
 
     model_type = "student"
     orientation_free = True
     #: The only input size: the receptive field is fixed by the dilations.
     INPUT_SIZE = 96
     DILATIONS = (1, 2, 4, 8, 16, 16)
-    WIDTHS = (24, 24, 32, 32, 32, 32)
+    #: The bundled student's widths (the first student's were 24, 24, 32, 32, 32, 32).
+    WIDTHS = (32, 32, 48, 48, 48, 48)
+    MAX_WIDTH = 512
 
-    def __init__(self, n: int = INPUT_SIZE) -> None:
+    def __init__(self, n: int = INPUT_SIZE, *, widths: Sequence[int] | None = None) -> None:
         if n != self.INPUT_SIZE:
             raise ConfigError(f"input_size: the student network's is {self.INPUT_SIZE}, got {n}")
         super().__init__(n)
-        chans = (1, *self.WIDTHS)
+        widths = tuple(self.WIDTHS if widths is None else widths)
+        if len(widths) != len(self.DILATIONS) or not all(
+            isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= self.MAX_WIDTH
+            for w in widths
+        ):
+            raise ConfigError(
+                f"widths: the student needs {len(self.DILATIONS)} integers in "
+                f"[1, {self.MAX_WIDTH}], got {list(widths)}"
+            )
+        self.widths = widths
+        chans = (1, *widths)
         self.convs = nn.ModuleList(
             nn.Conv2d(chans[i], chans[i + 1], kernel_size=3, dilation=d)
             for i, d in enumerate(self.DILATIONS)
@@ -232,6 +247,24 @@ class StudentNet(CollisionNet):
         for conv in self.convs:
             x = F.relu(conv(x))
         return self.out(F.relu(self.head(x)))
+
+    def extra_repr(self) -> str:
+        return f"input_size={self.input_size}, widths={list(self.widths)}"
+
+
+def architecture(model_type: str, shapes: Mapping[str, Sequence[int]]) -> dict[str, Any]:
+    """The constructor keywords a state dict's tensor ``shapes`` imply for ``model_type``
+    beyond its input size: a student's widths (its convolutions' output channels); {} for
+    the other networks, whose shapes follow from the input size alone."""
+    if canonical_model_type(model_type) != "student":
+        return {}
+    widths = []
+    for i in range(len(StudentNet.DILATIONS)):
+        shape = shapes.get(f"convs.{i}.weight")
+        if shape is None or len(shape) != 4:
+            return {}  # let the shape check name what is missing
+        widths.append(int(shape[0]))
+    return {"widths": tuple(widths)}
 
 
 _CLASSES: dict[str, type[CollisionNet]] = {
@@ -267,16 +300,18 @@ def canonical_model_type(name: object) -> str:
     )
 
 
-def build_model(model_type: str, n: int = 60) -> CollisionNet:
+def build_model(model_type: str, n: int = 60, **arch: Any) -> CollisionNet:
     """A freshly initialised network of ``model_type`` (see :data:`MODEL_TYPES`) for n x n
-    patches; ConfigError for an unknown type or a bad n."""
-    return _CLASSES[canonical_model_type(model_type)](check_input_size(n))
+    patches, with the keywords of :func:`architecture` (a student's ``widths``); ConfigError
+    for an unknown type or a bad n."""
+    return _CLASSES[canonical_model_type(model_type)](check_input_size(n), **arch)
 
 
-def expected_shapes(model_type: str, n: int) -> dict[str, tuple[int, ...]]:
-    """{state-dict key: tensor shape} of ``model_type`` at input size n (no weights built)."""
+def expected_shapes(model_type: str, n: int, **arch: Any) -> dict[str, tuple[int, ...]]:
+    """{state-dict key: tensor shape} of ``model_type`` at input size n (and the keywords of
+    :func:`architecture`), no weights built."""
     with torch.device("meta"):
-        model = build_model(model_type, n)
+        model = build_model(model_type, n, **arch)
     return {k: tuple(v.shape) for k, v in model.state_dict().items()}
 
 

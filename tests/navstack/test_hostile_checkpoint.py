@@ -3,6 +3,7 @@ CheckpointError naming the file; no value asks for unbounded memory."""
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import pytest
@@ -51,7 +52,9 @@ def test_a_checkpoint_config_asking_too_much_or_twice_is_refused(ckpt, extra, pr
 
 
 def test_a_huge_input_size_is_refused_before_any_network_is_built(ckpt):
-    path = with_config(ckpt, CONFIG.decode().replace("input_size: 60", "input_size: 1000000"))
+    text = re.sub(r"(?m)^input_size: \d+$", "input_size: 1000000", CONFIG.decode())
+    assert "input_size: 1000000" in text
+    path = with_config(ckpt, text)
     with MemoryBound(50), pytest.raises(CheckpointError, match="'input_size'.*<= 1024"):
         load_checkpoint(ckpt)
     assert path.exists()

@@ -23,7 +23,7 @@ from navstack.costmap import (
     layer_class,
     layer_registry,
 )
-from navstack.errors import CheckpointError, ConfigError
+from navstack.errors import CheckpointError, ConfigError, FieldError
 from navstack.geometry import disc_cells
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.layers.learned import LearnedLayer, LearnedParams, scores_to_costs
@@ -274,6 +274,25 @@ def test_the_layer_loads_its_model_from_the_checkpoint_directory(tmp_path):
     assert layer.model.input_size == N
     for k, v in random_model(3).state_dict().items():
         assert torch.equal(layer.model.state_dict()[k], v)
+
+
+def test_the_default_model_is_the_student_and_online_learning_fine_tunes_the_paper_network(
+    tmp_path,
+):
+    from navstack.layers.learned import model_folder
+    from navstack.learning import BUNDLED_MODEL, PAPER_MODEL
+    from navstack.learning.models import StudentNet
+
+    assert model_folder(LearnedParams()) == BUNDLED_MODEL
+    assert model_folder(LearnedParams(online=True)) == PAPER_MODEL
+    assert model_folder(LearnedParams(model="x", online=True)) == Path("x")
+    assert isinstance(LearnedLayer(LearnedParams()).model, StudentNet)
+    online = LearnedLayer(LearnedParams(online=True, online_mode="sync"))
+    assert online.model.model_type == "dilated_fcn_lenet"
+    # a heading-free network cannot learn a bump's heading: refused, naming the key
+    student = LearnedLayer(LearnedParams(model=str(BUNDLED_MODEL), online=True))
+    with pytest.raises(FieldError, match=r"^online .*student_96.*per-heading"):
+        _ = student.model
 
 
 def test_a_bad_model_path_is_a_checkpoint_error_naming_the_file(tmp_path):

@@ -262,7 +262,7 @@ def test_mutated_scenarios_give_a_spec_or_one_scenario_error(tmp_path, data):
 
 
 def test_a_poisoned_online_update_is_logged_in_the_run_record_and_the_robot_goes_on(tmp_path):
-    from navstack.layers.learned import BUNDLED_MODEL
+    from navstack.layers.learned import PAPER_MODEL
     from sims.ground_truth import world_grid
     from sims.robot import RobotSpec
     from sims.scenario import run_once
@@ -271,7 +271,7 @@ def test_a_poisoned_online_update_is_logged_in_the_run_record_and_the_robot_goes
     config = tmp_path / "c.yaml"
     config.write_text(
         "costmap:\n  plugins:\n    - {name: static_layer, type: static}\n"
-        f"    - {{name: learned_layer, type: learned, model: {BUNDLED_MODEL}, online: true,\n"
+        f"    - {{name: learned_layer, type: learned, model: {PAPER_MODEL}, online: true,\n"
         "       online_mode: sync, online_lr: 1.0e+30, online_steps: 2}\n"
         "    - {name: inflation_layer, type: inflation}\n"
     )

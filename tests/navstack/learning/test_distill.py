@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from navstack.errors import ConfigError
+from navstack.errors import CheckpointError, ConfigError
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.learning.checkpoint import ModelConfig, load_checkpoint, save_checkpoint
 from navstack.learning.distill import DistillParams, distill, teacher_targets
@@ -72,7 +72,32 @@ def test_the_student_costs_a_small_share_of_the_teachers_flops():
     teacher, student = build_model("dilated_fcn_lenet", 60), StudentNet()
     per_cell_teacher = 8 * conv_flops(teacher, 159, 159) / 100**2
     per_cell_student = conv_flops(student, 195, 195) / 100**2
-    assert per_cell_student * 20 < per_cell_teacher
+    assert per_cell_student * 10 < per_cell_teacher  # issue 10: the student >= 10x faster
+
+
+def test_a_student_of_other_widths_loads_back_with_them(tmp_path):
+    model = StudentNet(widths=(4, 4, 6, 6, 6, 5))
+    save_checkpoint(tmp_path / "s", model, ModelConfig.of_model(model, resolution=0.05))
+    back, _ = load_checkpoint(tmp_path / "s")
+    assert back.widths == (4, 4, 6, 6, 6, 5)
+    t = _maps(1)[0].trinary()
+    np.testing.assert_array_equal(segment(back, t), segment(model, t))
+
+
+def test_bad_student_widths_are_refused_by_name(tmp_path):
+    for bad in ((4, 4), (4, 4, 6, 6, 6, 0), (4, 4, 6, 6, 6, 2.5)):
+        with pytest.raises(ConfigError, match="widths"):
+            StudentNet(widths=bad)
+    with pytest.raises(ConfigError, match="widths"):
+        DistillParams(widths=(8, 8))
+    # a checkpoint whose layers do not chain (convs.1 reads 5 channels, convs.0 gives 4)
+    model = StudentNet(widths=(4, 4, 6, 6, 6, 5))
+    save_checkpoint(tmp_path / "s", model, ModelConfig.of_model(model, resolution=0.05))
+    state = torch.load(tmp_path / "s" / "model.pkl", weights_only=True)
+    state["convs.1.weight"] = torch.zeros(4, 5, 3, 3)
+    torch.save(state, tmp_path / "s" / "model.pkl")
+    with pytest.raises(CheckpointError, match=r"model\.pkl.*convs\.1\.weight.*shape"):
+        load_checkpoint(tmp_path / "s")
 
 
 def test_a_student_checkpoint_loads_back_with_its_type(tmp_path):
@@ -88,7 +113,9 @@ def test_distillation_learns_a_teacher_that_depends_on_the_cell_itself():
     grids = _maps(2)
     teacher = _centre_student(0.1, 0.9)  # any network can teach; this one is easy to check
     targets = teacher_targets(grids, teacher, 0.05)
-    params = DistillParams(steps=300, batch_size=2, crop=24, lr=5e-3)
+    params = DistillParams(
+        steps=300, batch_size=2, crop=24, lr=5e-3, widths=(24, 24, 32, 32, 32, 32)
+    )
     student, history = distill(grids, targets, params=params, log=lambda _: None)
     assert history[-1]["loss"] < history[0]["loss"]
     err = [
@@ -108,18 +135,22 @@ def test_distillation_refuses_mismatched_targets_and_bad_settings():
         DistillParams(lr=float("nan"))
 
 
-def test_the_shipped_student_config_builds_a_learned_layer_that_runs_it_once():
+@pytest.mark.parametrize(
+    ("name", "model_type"),
+    [("learned.yaml", "student"), ("learned_paper_network.yaml", "dilated_fcn_lenet")],
+)
+def test_the_shipped_configs_build_a_learned_layer_that_runs_their_network_once(name, model_type):
     from pathlib import Path
 
     from navstack.config import build_costmap, load_config
     from navstack.layers.learned import LearnedLayer
 
     root = Path(__file__).resolve().parents[3]
-    config = load_config(root / "configs" / "learned_student.yaml")
+    config = load_config(root / "configs" / name)  # the student is the default
     lc = build_costmap(config, _maps(1)[0])
     lc.update()
     (layer,) = [la for la in lc.layers if isinstance(la, LearnedLayer)]
-    assert isinstance(layer.model, StudentNet) and layer.segmentations == 1
+    assert layer.model.model_type == model_type and layer.segmentations == 1
     known = ~np.isnan(layer.probabilities)
     assert (
         known.any()

@@ -1,6 +1,7 @@
-# configs/learned.yaml with the single-pass student network instead of the paper's network:
-# one pass over the map instead of 8 (several times faster to segment), about 2 points less AP
-# (navstack/data/models/student_96/MODEL_CARD.md). Everything else as in configs/learned.yaml.
+# configs/learned.yaml with the paper's network (the dilated FCN LeNet, 8 rotated passes) instead
+# of the bundled single-pass student distilled from it: 13x slower to segment, 0.9 points more
+# layer AP on the test split (experiments/results/distill.md; the networks' MODEL_CARD.md).
+# Everything else as in configs/learned.yaml.
 #
 # navstack stack config with the learned-collision layer (the paper's method as a plugin).
 #
@@ -23,10 +24,10 @@ costmap:
       track_unknown_space: true
     - name: learned_layer
       type: learned
-      model: ../navstack/data/models/student_96   # the single-pass student (its MODEL_CARD.md)
+      model: ../navstack/data/models/dilated_fcn_lenet_60   # the paper's network (MODEL_CARD.md)
       orientations: 8
       # The score is a calibrated collision probability (navstack evaluate: ECE ~2%; the
-      # bundled model's never exceeds 0.53); cells the map shows occupied score above every
+      # paper network's never exceeds 0.53); cells the map shows occupied score above every
       # prediction. Settings chosen on the validation split's benchmark pairs.
       threshold: 0.5             # LETHAL only where a collision is more likely than not
       graded: true               # below it, a cost in the robot's C-space the planner avoids
