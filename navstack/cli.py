@@ -274,10 +274,9 @@ def _cmd_segment(args: argparse.Namespace) -> int:
     )
     scores = None if key is None else segcache.read_output(grid, key)
     if scores is None:
-        from navstack.learning.checkpoint import load_checkpoint
         from navstack.learning.scoring import score_map
 
-        model, cfg = load_checkpoint(checkpoint)
+        model, cfg = _segment_model(checkpoint, args.runtime, grid)
         scores = score_map(
             grid,
             model,
@@ -309,6 +308,33 @@ def _cmd_segment(args: argparse.Namespace) -> int:
         f"scored above 0.5; wrote {', '.join(str(p) for p in outputs)}"
     )
     return 0
+
+
+def _segment_model(checkpoint, runtime: str, grid):
+    """(network, config) for ``navstack segment``: a student checkpoint runs with numpy when
+    ``runtime`` says so, or (``auto``) when a probe finds numpy done before torch would have
+    started; anything else with torch."""
+    import math
+
+    from navstack.learning.checkpoint import load_checkpoint, read_checkpoint
+
+    cfg, _ = read_checkpoint(checkpoint)  # a broken config fails here, without torch
+    if runtime == "numpy" or (runtime == "auto" and cfg.model_type == "student"):
+        from navstack.learning import numpy_student
+
+        if runtime == "numpy" and cfg.model_type != "student":
+            raise NavstackError(
+                f"{checkpoint}: --runtime numpy runs a student network only; this checkpoint "
+                f"holds a {cfg.model_type} (use --runtime torch or auto)"
+            )
+        net, cfg = numpy_student.load(checkpoint)
+        if runtime == "numpy" or "torch" in sys.modules:
+            return net, cfg
+        scale = grid.info.resolution / cfg.resolution  # the map as the network reads it
+        rows, cols = (math.ceil(n * scale) for n in grid.info.shape)
+        if numpy_student.faster_than_torch(net, rows, cols):
+            return net, cfg
+    return load_checkpoint(checkpoint)
 
 
 def _heatmap(grid, probs, path: Path) -> None:
@@ -398,6 +424,13 @@ def _add_segment(sub) -> None:
         action=argparse.BooleanOptionalAction,
         default=True,
         help="reuse and keep the segmentation in .navstack-cache/ beside the map (default on)",
+    )
+    p.add_argument(
+        "--runtime",
+        choices=("auto", "torch", "numpy"),
+        default="auto",
+        help="run a student network with numpy (no torch to import) or torch; auto: numpy "
+        "when a quick probe finds it done before torch would have started (default)",
     )
     p.set_defaults(handler=_cmd_segment)
 

@@ -27,27 +27,23 @@ import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 import yaml
 
 from navstack.errors import CheckpointError, ConfigError
 from navstack.fileio import atomic_write, make_dir
 from navstack.learning import CONFIG_FILE, WEIGHTS_FILE, checkpoint_config_path
 from navstack.learning.calibration import Calibration
-from navstack.learning.models import (
-    MODEL_TYPES,
-    CollisionNet,
-    architecture,
-    build_model,
-    canonical_model_type,
-    check_input_size,
-    expected_shapes,
-)
+from navstack.learning.modelnames import MODEL_TYPES, canonical_model_type, check_input_size
 from navstack.limits import MAX_WEIGHTS_BYTES, MAX_YAML_BYTES, quote
 from navstack.schema import YamlProblem, load_yaml, read_text_file
+
+if TYPE_CHECKING:  # torch and the networks are imported by the functions that need them
+    import torch
+
+    from navstack.learning.models import CollisionNet
 
 DEFAULT_RESOLUTION = 0.05
 #: Metres per cell a model may claim: 1 mm to 10 m.
@@ -187,7 +183,9 @@ def _parse_config(path: Path, text: str) -> ModelConfig:
         raise _err(path, f"'resolution': {e}") from None
 
 
-def _load_state(path: Path) -> dict[str, torch.Tensor]:
+def check_weights_file(path: Path) -> None:
+    """CheckpointError naming ``path`` unless it is a file within :data:`MAX_WEIGHTS_BYTES`
+    that, when a zip archive (torch's format), unpacks to no more."""
     try:
         size = path.stat().st_size
     except OSError as e:
@@ -202,6 +200,12 @@ def _load_state(path: Path) -> dict[str, torch.Tensor]:
             raise _err(path, f"corrupt or not a torch file ({e})") from None
         if unpacked > MAX_WEIGHTS_BYTES:
             raise _err(path, f"unpacks to {unpacked} bytes, over the limit of {MAX_WEIGHTS_BYTES}")
+
+
+def _load_state(path: Path) -> dict[str, torch.Tensor]:
+    import torch
+
+    check_weights_file(path)
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
@@ -240,10 +244,16 @@ def _load_state(path: Path) -> dict[str, torch.Tensor]:
 
 
 def _arch(model_type: str, state: Mapping[str, torch.Tensor]) -> dict[str, Any]:
+    from navstack.learning.models import architecture
+
     return architecture(model_type, {k: tuple(v.shape) for k, v in state.items()})
 
 
 def _check_state(path: Path, state: Mapping[str, torch.Tensor], config: ModelConfig) -> None:
+    import torch
+
+    from navstack.learning.models import expected_shapes
+
     arch = _arch(config.model_type, state)
     try:
         want = expected_shapes(config.model_type, config.input_size, **arch)
@@ -277,6 +287,8 @@ def _check_state(path: Path, state: Mapping[str, torch.Tensor], config: ModelCon
 
 
 def _matching_type(state: Mapping[str, torch.Tensor], config: ModelConfig) -> str | None:
+    from navstack.learning.models import architecture, expected_shapes
+
     shapes = {k: tuple(v.shape) for k, v in state.items()}
     for mt in MODEL_TYPES:
         if mt == config.model_type:
@@ -289,11 +301,10 @@ def _matching_type(state: Mapping[str, torch.Tensor], config: ModelConfig) -> st
     return None
 
 
-def load_checkpoint(
-    directory: str | os.PathLike[str], *, device: str | torch.device = "cpu"
-) -> tuple[CollisionNet, ModelConfig]:
-    """(model in eval mode on ``device``, its config) of a checkpoint directory (its
-    ``config.yml``, or ``config.yaml`` when there is no ``config.yml``, and ``model.pkl``)."""
+def read_checkpoint(directory: str | os.PathLike[str]) -> tuple[ModelConfig, Path]:
+    """A checkpoint directory's config and the path of its weights, checked as far as can be
+    without torch (the directory, ``config.yml`` whole, ``model.pkl`` there); CheckpointError
+    naming the file otherwise."""
     root = Path(directory)
     if not root.is_dir():
         what = "is not a directory" if root.exists() else "does not exist"
@@ -307,6 +318,17 @@ def load_checkpoint(
     w_path = root / WEIGHTS_FILE
     if not w_path.is_file():
         raise _err(w_path, "missing (a checkpoint needs model.pkl, a torch state dict)")
+    return config, w_path
+
+
+def load_checkpoint(
+    directory: str | os.PathLike[str], *, device: str | torch.device = "cpu"
+) -> tuple[CollisionNet, ModelConfig]:
+    """(model in eval mode on ``device``, its config) of a checkpoint directory (its
+    ``config.yml``, or ``config.yaml`` when there is no ``config.yml``, and ``model.pkl``)."""
+    from navstack.learning.models import build_model
+
+    config, w_path = read_checkpoint(directory)
     state = _load_state(w_path)
     _check_state(w_path, state, config)
     model = build_model(config.model_type, config.input_size, **_arch(config.model_type, state))
@@ -347,6 +369,8 @@ def save_checkpoint(
         raise CheckpointError(
             f"{root / CONFIG_FILE}: extra values must be plain YAML data ({e})"
         ) from None
+    import torch
+
     buf = io.BytesIO()
     torch.save({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}, buf)
     weights = buf.getvalue()
@@ -379,6 +403,10 @@ def model_state(model: CollisionNet) -> dict[str, Any]:
 def model_from_state(state: Mapping[str, Any], source: str = "<memory>") -> CollisionNet:
     """The network (eval mode) described by :func:`model_state`'s data; CheckpointError naming
     ``source`` and the tensor when it does not fit."""
+    import torch
+
+    from navstack.learning.models import build_model
+
     try:
         config = ModelConfig(state["input_size"], state["model_type"])
         weights = {str(k): torch.from_numpy(np.asarray(v)) for k, v in state["weights"].items()}

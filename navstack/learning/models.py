@@ -21,8 +21,6 @@ so a trained :class:`LeNetPatch` state dict loads into :class:`FCNLeNet` and vic
 
 from __future__ import annotations
 
-import difflib
-import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -31,29 +29,10 @@ import torch.nn.functional as F
 from torch import nn
 
 from navstack.errors import ConfigError
-from navstack.limits import quote
-
-#: Canonical model_type names accepted by :func:`build_model`.
-MODEL_TYPES: tuple[str, ...] = ("dilated_fcn_lenet", "lenet", "fcn_lenet", "student")
-
-#: Smallest input size: fc1's kernel k = n / 4 - 3 must be at least 1.
-MIN_INPUT_SIZE = 16
-#: Largest receptive field a checkpoint may claim (the paper's is 60).
-MAX_INPUT_SIZE = 1024
-
-
-def check_input_size(n: object) -> int:
-    """The receptive field ``n`` as an int; ConfigError unless n is an int, n % 4 == 0, n >= 16."""
-    if isinstance(n, bool) or not isinstance(n, int):
-        raise ConfigError(f"input_size must be an integer divisible by 4, got {quote(n)}")
-    if n > MAX_INPUT_SIZE:
-        raise ConfigError(f"input_size must be <= {MAX_INPUT_SIZE}, got {quote(n)}")
-    if n % 4 != 0 or n < MIN_INPUT_SIZE:
-        raise ConfigError(
-            f"input_size must be divisible by 4 and >= {MIN_INPUT_SIZE} "
-            f"(fc1 kernel n/4 - 3 >= 1), got {n}"
-        )
-    return n
+from navstack.learning.modelnames import MAX_INPUT_SIZE as MAX_INPUT_SIZE
+from navstack.learning.modelnames import MIN_INPUT_SIZE as MIN_INPUT_SIZE
+from navstack.learning.modelnames import MODEL_TYPES as MODEL_TYPES
+from navstack.learning.modelnames import canonical_model_type, check_input_size
 
 
 def fc1_kernel(n: int) -> int:
@@ -273,31 +252,6 @@ _CLASSES: dict[str, type[CollisionNet]] = {
     "fcn_lenet": FCNLeNet,
     "student": StudentNet,
 }
-
-
-def canonical_model_type(name: object) -> str:
-    """The canonical model_type for ``name``, accepting the spellings other code uses.
-
-    Case, ``_``, ``-`` and spaces are ignored; a name mentioning ``dilat`` is the dilated
-    network (``DilatedFCNLeNet``, ``dilated``, ``dilated_fcn``), then one mentioning ``fcn``,
-    ``upsampl`` or ``bilinear`` is the FCN LeNet, then ``lenet`` / ``patch`` the patch LeNet.
-    Anything else is a ConfigError listing the valid names.
-    """
-    if isinstance(name, str):
-        key = re.sub(r"[^a-z0-9]", "", name.lower())
-        if "student" in key or "distil" in key:
-            return "student"
-        if "dilat" in key:
-            return "dilated_fcn_lenet"
-        if any(t in key for t in ("fcn", "upsampl", "bilinear")):
-            return "fcn_lenet"
-        if "lenet" in key or "patch" in key:
-            return "lenet"
-    close = difflib.get_close_matches(quote(name), MODEL_TYPES, n=1)
-    hint = f" (did you mean {close[0]}?)" if close else ""
-    raise ConfigError(
-        f"model_type: unknown model {quote(name)}{hint}; expected one of {', '.join(MODEL_TYPES)}"
-    )
 
 
 def build_model(model_type: str, n: int = 60, **arch: Any) -> CollisionNet:

@@ -18,10 +18,15 @@ patch classifier there.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from navstack.grid import UNKNOWN, GridInfo
+
+if TYPE_CHECKING:
+    from navstack.costmap import CellWindow
 
 #: Patch cells gathered per chunk (bounds the memory of the index arrays to ~50 MB).
 CHUNK_CELLS = 2_000_000
@@ -130,3 +135,32 @@ def extract_patches(
         np.add(y_i[:, :, None], y_j[:, None, :], out=yb)
         out[a:b] = gather_cells_framed(padded, xb, yb)
     return out
+
+
+@dataclass
+class Canvas:
+    """One orientation's canvas and where each window cell reads its output."""
+
+    values: np.ndarray  # (Hc, Wc) float32
+    out_u: np.ndarray  # (h, w) int64 output row of each window cell
+    out_v: np.ndarray  # (h, w) int64 output col
+
+
+def lattice_canvas(padded: np.ndarray, n: int, phi: float, win: CellWindow) -> Canvas:
+    """The rotated-lattice canvas of heading ``phi`` covering the cells of ``win`` (of
+    ``padded``, a :func:`padded_map`), for a network of receptive field ``n``: its output
+    ``[out_u, out_v]`` is the pose at each window cell, heading ``phi``."""
+    c = n // 2
+    cs, sn = (float(v) for v in snap_trig(phi))
+    rows = np.arange(win.row0, win.row1, dtype=np.float64)[:, None]
+    cols = np.arange(win.col0, win.col1, dtype=np.float64)[None, :]
+    # lattice coordinates of each cell centre relative to the anchor (centre of cell [0, 0])
+    ua = np.rint(cols * cs + rows * sn).astype(np.int64)
+    vb = np.rint(-cols * sn + rows * cs).astype(np.int64)
+    u_lo, v_lo = int(ua.min()), int(vb.min())
+    u = np.arange(u_lo - c, int(ua.max()) + n - c, dtype=np.float64)[:, None]
+    v = np.arange(v_lo - c, int(vb.max()) + n - c, dtype=np.float64)[None, :]
+    # map point (cells) = (0.5, 0.5) + u * forward + v * left; +1 for the frame of `padded`
+    xf = 1.5 + u * cs - v * sn
+    yf = 1.5 + u * sn + v * cs
+    return Canvas(gather_cells_framed(padded, xf, yf), ua - u_lo, vb - v_lo)

@@ -46,7 +46,7 @@ def map_fingerprint(trinary: np.ndarray, info: GridInfo) -> str:
 def model_fingerprint(model) -> str:
     """Digest of a network's type and weights (kept per network object: weights never change
     in place here, a fine-tune makes a new network)."""
-    fp = _MODEL_FINGERPRINTS.get(model)
+    fp = getattr(model, "fingerprint", None) or _MODEL_FINGERPRINTS.get(model)
     if fp is None:
         h = hashlib.sha1(type(model).__name__.encode())
         for name, t in model.state_dict().items():
@@ -64,7 +64,10 @@ def cache_key(
     orientations: int,
     dtype: str,
 ) -> str:
-    """The key of one segmentation: map, weights, resolution, orientations, dtype."""
+    """The key of one segmentation: map, weights, resolution, orientations, dtype (and
+    runtime: numpy's float32 sums round differently from torch's)."""
+    if getattr(model, "runtime", "torch") != "torch":
+        dtype = f"{dtype}/{model.runtime}"
     parts = (
         code_digest(),
         map_fingerprint(trinary, info),
@@ -132,6 +135,8 @@ _CODE_MODULES = (
     "resample.py",
     "checkpoint.py",
     "models.py",
+    "modelnames.py",
+    "numpy_student.py",
 )
 _CODE_DIGEST: list[str] = []
 
@@ -236,7 +241,15 @@ def segment_cached(
         return probs
     path = disk_path(grid, key) if disk else None
     probs = None if path is None else _read(path, grid.info.shape)
-    if probs is None:
+    if probs is None and getattr(model, "runtime", "torch") == "numpy":
+        from navstack.learning import numpy_student
+
+        if str(dtype) not in ("float32", "fp32"):
+            raise ValueError(f"dtype {dtype!r}: the numpy runtime computes in float32 only")
+        probs = numpy_student.segment_map(grid, model, model_resolution)
+        if path is not None:
+            _write(path, probs)
+    elif probs is None:
         from navstack.learning.segmentation import segment_map
 
         probs = segment_map(

@@ -36,7 +36,6 @@ resampled by :mod:`navstack.learning.resample` (:func:`segment_map`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -45,7 +44,8 @@ from navstack.costmap import CellWindow
 from navstack.errors import ConfigError
 from navstack.grid import UNKNOWN, GridInfo, OccupancyGrid
 from navstack.learning.models import CollisionNet
-from navstack.learning.patches import gather_cells_framed, padded_map, snap_trig
+from navstack.learning.patches import lattice_canvas as _canvas
+from navstack.learning.patches import padded_map
 from navstack.learning.resample import resample_back, resample_trinary
 from navstack.limits import MAX_ORIENTATIONS
 
@@ -189,33 +189,6 @@ def _check_window(window: CellWindow | None, shape: tuple[int, int]) -> CellWind
             f"{shape[0]} x {shape[1]} map"
         )
     return window
-
-
-@dataclass
-class _Canvas:
-    """One orientation's canvas and where each window cell reads its output."""
-
-    values: np.ndarray  # (Hc, Wc) float32
-    out_u: np.ndarray  # (h, w) int64 output row of each window cell
-    out_v: np.ndarray  # (h, w) int64 output col
-
-
-def _canvas(padded: np.ndarray, n: int, phi: float, win: CellWindow) -> _Canvas:
-    """The rotated-lattice canvas of heading ``phi`` covering the cells of ``win``."""
-    c = n // 2
-    cs, sn = (float(v) for v in snap_trig(phi))
-    rows = np.arange(win.row0, win.row1, dtype=np.float64)[:, None]
-    cols = np.arange(win.col0, win.col1, dtype=np.float64)[None, :]
-    # lattice coordinates of each cell centre relative to the anchor (centre of cell [0, 0])
-    ua = np.rint(cols * cs + rows * sn).astype(np.int64)
-    vb = np.rint(-cols * sn + rows * cs).astype(np.int64)
-    u_lo, v_lo = int(ua.min()), int(vb.min())
-    u = np.arange(u_lo - c, int(ua.max()) + n - c, dtype=np.float64)[:, None]
-    v = np.arange(v_lo - c, int(vb.max()) + n - c, dtype=np.float64)[None, :]
-    # map point (cells) = (0.5, 0.5) + u * forward + v * left; +1 for the frame of `padded`
-    xf = 1.5 + u * cs - v * sn
-    yf = 1.5 + u * sn + v * cs
-    return _Canvas(gather_cells_framed(padded, xf, yf), ua - u_lo, vb - v_lo)
 
 
 def rotated_canvas(

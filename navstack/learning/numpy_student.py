@@ -1,0 +1,342 @@
+"""The bundled student network run with numpy alone: a whole map segmented without importing torch.
+
+Importing torch costs a command more than segmenting a map with the single-pass student
+(about 1.5 s against a few tens of milliseconds here), so ``navstack segment`` runs a student
+checkpoint with this module instead: :func:`read_state_dict` reads ``model.pkl`` (a
+``torch.save`` zip archive) with a restricted unpickler that knows only the names a state dict
+of plain tensors uses, :class:`NumpyStudent` runs the network (each dilated 3 x 3 convolution
+as one matrix product over the nine shifted views of its input, in row bands that bound the
+memory), and :func:`segment_map` reads the map on the same lattice as
+:func:`navstack.learning.segmentation.segment_map`, whose result it equals to float32
+rounding (tested against the torch network).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import pickle
+import zipfile
+from collections import OrderedDict
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navstack.errors import CheckpointError
+from navstack.grid import UNKNOWN, OccupancyGrid
+from navstack.learning.checkpoint import ModelConfig, check_weights_file, read_checkpoint
+from navstack.learning.patches import lattice_canvas, padded_map
+from navstack.learning.resample import resample_back, resample_trinary
+
+#: The student's dilations and input size (``navstack.learning.models.StudentNet``).
+DILATIONS = (1, 2, 4, 8, 16, 16)
+INPUT_SIZE = 96
+HEAD_WIDTH = 32
+#: Floats of one layer's activations in one row band (~32 MB; a band is never thinner than
+#: the 94 rows of its receptive-field halo, so at most half of its work is halo).
+BAND_FLOATS = 1 << 23
+
+_STORAGES = {
+    "FloatStorage": np.float32,
+    "DoubleStorage": np.float64,
+    "HalfStorage": np.float16,
+}
+
+
+class _Tensor:
+    """What the unpickler rebuilds for a tensor: its storage key, offset, shape and strides."""
+
+    def __init__(self, storage: tuple, offset: int, size: tuple, stride: tuple) -> None:
+        self.storage, self.offset, self.size, self.stride = storage, offset, size, stride
+
+
+def _rebuild_tensor_v2(storage, offset, size, stride, requires_grad=False, hooks=None, *_):
+    return _Tensor(storage, int(offset), tuple(size), tuple(stride))
+
+
+class _StateUnpickler(pickle.Unpickler):
+    """Knows a state dict of plain tensors and nothing else (like weights-only loading)."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ("collections", "OrderedDict"):
+            return OrderedDict
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return _rebuild_tensor_v2
+        if module == "torch" and name in _STORAGES:
+            return name
+        raise pickle.UnpicklingError(f"{module}.{name} is not part of a plain state dict")
+
+    def persistent_load(self, pid: Any) -> Any:
+        if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
+            raise pickle.UnpicklingError(f"unexpected persistent id {pid!r}")
+        _, kind, key, _location, numel = pid
+        if kind not in _STORAGES:
+            raise pickle.UnpicklingError(f"a storage of type {kind!r}")
+        return (kind, str(key), int(numel))
+
+
+def read_state_dict(path: str | Path) -> dict[str, np.ndarray]:
+    """{name: float32 array} of a ``torch.save``'d state dict, without torch; CheckpointError
+    naming the file for anything that is not a plain state dict of float tensors."""
+    path = Path(path)
+    check_weights_file(path)
+
+    def bad(what: str) -> CheckpointError:
+        return CheckpointError(f"{path}: {what}")
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+            pkl = [n for n in names if n.endswith("/data.pkl") and n.count("/") == 1]
+            if len(pkl) != 1:
+                raise bad("not a torch zip archive (no <root>/data.pkl)")
+            root = pkl[0].split("/")[0]
+            order = f"{root}/byteorder"
+            if order in names and z.read(order).strip() not in (b"little", b""):
+                raise bad("stored big-endian; load it with torch")
+            try:
+                obj = _StateUnpickler(io.BytesIO(z.read(pkl[0]))).load()
+            except (pickle.UnpicklingError, EOFError, TypeError, ValueError, AttributeError) as e:
+                raise bad(f"corrupt or not a plain state dict (unpickling failed: {e})") from None
+            if (
+                isinstance(obj, Mapping)
+                and "state_dict" in obj
+                and isinstance(obj["state_dict"], Mapping)
+            ):
+                obj = obj["state_dict"]
+            if not isinstance(obj, Mapping):
+                raise bad(f"expected a state dict (name -> tensor), got {type(obj).__name__}")
+            out: dict[str, np.ndarray] = {}
+            for k, t in obj.items():
+                if not isinstance(k, str) or not isinstance(t, _Tensor):
+                    raise bad(f"entry {k!r}: expected a tensor")
+                kind, key, numel = t.storage
+                raw = z.read(f"{root}/data/{key}")
+                dtype = np.dtype(_STORAGES[kind]).newbyteorder("<")
+                if len(raw) < numel * dtype.itemsize:
+                    raise bad(f"tensor '{k}': its storage is truncated")
+                flat = np.frombuffer(raw, dtype=dtype, count=numel)
+                if any(s < 0 for s in t.size) or any(s < 0 for s in t.stride):
+                    raise bad(f"tensor '{k}': negative size or stride")
+                last = t.offset + sum((n - 1) * s for n, s in zip(t.size, t.stride, strict=True))
+                if math.prod(t.size) and not 0 <= t.offset <= last < numel:
+                    raise bad(f"tensor '{k}': reaches past its storage")
+                arr = np.lib.stride_tricks.as_strided(
+                    flat[t.offset :] if math.prod(t.size) else flat[:0],
+                    shape=t.size,
+                    strides=tuple(s * dtype.itemsize for s in t.stride),
+                )
+                out[k.removeprefix("module.")] = np.array(arr, dtype=np.float32)
+    except (zipfile.BadZipFile, KeyError, OSError) as e:
+        raise bad(f"corrupt or not a torch file ({e})") from None
+    return out
+
+
+def _conv_keys(i: int) -> tuple[str, str]:
+    return f"convs.{i}.weight", f"convs.{i}.bias"
+
+
+class NumpyStudent:
+    """The student network (:class:`~navstack.learning.models.StudentNet`) on numpy arrays."""
+
+    model_type = "student"
+    orientation_free = True
+    input_size = INPUT_SIZE
+    runtime = "numpy"
+
+    def __init__(self, weights: Mapping[str, np.ndarray], source: str = "<weights>") -> None:
+        w = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()}
+
+        def bad(what: str) -> CheckpointError:
+            return CheckpointError(f"{source}: {what}")
+
+        want: dict[str, tuple[int, ...]] = {}
+        cin = 1
+        for i in range(len(DILATIONS)):
+            wk, bk = _conv_keys(i)
+            if wk not in w or w[wk].ndim != 4:
+                raise bad(f"tensor '{wk}' missing or not 4-D (a student has six 3 x 3 convs)")
+            cout = int(w[wk].shape[0])
+            want[wk], want[bk] = (cout, cin, 3, 3), (cout,)
+            cin = cout
+        want["head.weight"], want["head.bias"] = (HEAD_WIDTH, cin, 1, 1), (HEAD_WIDTH,)
+        want["out.weight"], want["out.bias"] = (2, HEAD_WIDTH, 1, 1), (2,)
+        for k in w:
+            if k not in want:
+                raise bad(f"unexpected tensor '{k}' for a student network")
+        for k, shape in want.items():
+            if k not in w:
+                raise bad(f"tensor '{k}' missing (expected by a student network)")
+            if w[k].shape != shape:
+                raise bad(f"tensor '{k}' has shape {list(w[k].shape)}, expected {list(shape)}")
+            if not np.isfinite(w[k]).all():
+                raise bad(f"tensor '{k}' holds NaN or infinite values")
+        # per convolution: the nine (cout, cin) matrices of its taps (ky, kx), bias, dilation
+        self._convs = [
+            (
+                [
+                    np.ascontiguousarray(w[_conv_keys(i)[0]][:, :, ky, kx])
+                    for ky in range(3)
+                    for kx in range(3)
+                ],
+                w[_conv_keys(i)[1]],
+                d,
+            )
+            for i, d in enumerate(DILATIONS)
+        ]
+        self._head = (w["head.weight"][:, :, 0, 0], w["head.bias"])
+        # the collision logit minus the free one: softmax's collision probability is its sigmoid
+        ow, ob = w["out.weight"][:, :, 0, 0], w["out.bias"]
+        self._out = (ow[1] - ow[0], float(ob[1] - ob[0]))
+        self.widths = tuple(int(taps[0].shape[0]) for taps, _, _ in self._convs)
+        self.fingerprint = _fingerprint(w)
+
+    def probabilities(self, canvas: np.ndarray) -> np.ndarray:
+        """(H, W) float32 input -> (H - 95, W - 95) float32 collision probabilities."""
+        x = np.asarray(canvas, dtype=np.float32)
+        if x.ndim != 2 or min(x.shape) < INPUT_SIZE:
+            raise ValueError(f"NumpyStudent expects (H, W) input with H, W >= 96, got {x.shape}")
+        x = x[1:, 1:]
+        halo = 2 * sum(DILATIONS)
+        rows_out, cols = x.shape[0] - halo, x.shape[1]
+        band = max(halo, BAND_FLOATS // (max(self.widths) * cols) - halo)
+        out = np.empty((rows_out, cols - halo), dtype=np.float32)
+        for r in range(0, rows_out, band):
+            k = min(band, rows_out - r)
+            out[r : r + k] = self._band(x[r : r + k + halo])
+        return out
+
+    def _band(self, x: np.ndarray) -> np.ndarray:
+        a = x[None]
+        for taps, b, d in self._convs:
+            c, h, w = a.shape
+            ho, wo = h - 2 * d, w - 2 * d
+            y = np.empty((b.shape[0], ho * wo), dtype=np.float32)
+            y[:] = b[:, None]
+            view = np.empty((c, ho, wo), dtype=np.float32)
+            for k, tap in enumerate(taps):
+                ky, kx = divmod(k, 3)
+                view[:] = a[:, ky * d : ky * d + ho, kx * d : kx * d + wo]
+                y += tap @ view.reshape(c, ho * wo)
+            np.maximum(y, 0.0, out=y)
+            a = y.reshape(-1, ho, wo)
+        c, h, w = a.shape
+        hw, hb = self._head
+        y = hw @ a.reshape(c, h * w)
+        y += hb[:, None]
+        np.maximum(y, 0.0, out=y)
+        ow, ob = self._out
+        logit = ow @ y + np.float32(ob)
+        return (1.0 / (1.0 + np.exp(-logit))).astype(np.float32).reshape(h, w)
+
+
+#: Seconds a process is taken to spend importing torch when it chooses between the runtimes
+#: (about 1.5 s measured on the 2-core machine this was built on; a lower figure favours torch).
+TORCH_START_S = 1.0
+
+
+def pass_flops(net: NumpyStudent, rows: int, cols: int) -> int:
+    """Multiply-add FLOPs of one pass over a (rows, cols) map at the network's resolution."""
+    total, h, w = 0, rows + 2 * sum(DILATIONS), cols + 2 * sum(DILATIONS)
+    cin = 1
+    for (_taps, _, d), cout in zip(net._convs, net.widths, strict=True):
+        h, w = h - 2 * d, w - 2 * d
+        total += 2 * 9 * cin * cout * h * w
+        cin = cout
+    return total + 2 * rows * cols * (cin * HEAD_WIDTH + HEAD_WIDTH)
+
+
+def matmul_rate() -> float:
+    """FLOP/s of this machine's numpy float32 matrix product at the student's shapes, timed
+    now (a few milliseconds): the probe behind :func:`faster_than_torch`."""
+    import time
+
+    rng = np.random.default_rng(0)
+    a = rng.random((48, 48), dtype=np.float32)
+    b = rng.random((48, 16384), dtype=np.float32)
+    a @ b  # warm the BLAS threads
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t0)
+    return 2 * 48 * 48 * 16384 / max(best, 1e-9)
+
+
+#: The pass's time over its FLOPs at the probed matmul rate (the taps' copies, the smaller
+#: products of the first layers): 2.4 measured on a 100 x 100 map here.
+PASS_OVERHEAD = 2.5
+
+
+def faster_than_torch(
+    net: NumpyStudent, rows: int, cols: int, *, torch_start_s: float = TORCH_START_S
+) -> bool:
+    """Whether segmenting a (rows, cols) map (at the network's resolution) with numpy, at the
+    rate a probe measures now, ends before a process that must import torch first would
+    (torch's own pass taken as free)."""
+    seconds = PASS_OVERHEAD * pass_flops(net, rows, cols) / matmul_rate()
+    return seconds < torch_start_s
+
+
+def _fingerprint(weights: Mapping[str, np.ndarray]) -> str:
+    import hashlib
+
+    h = hashlib.sha1(b"NumpyStudent")
+    for name in sorted(weights):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(weights[name], dtype=np.float32).tobytes())
+    return h.hexdigest()
+
+
+def load(directory: str | Path) -> tuple[NumpyStudent, ModelConfig]:
+    """(network, config) of a student checkpoint, read without torch; CheckpointError naming
+    the file when it is not a student's or does not hold one."""
+    config, w_path = read_checkpoint(directory)
+    if config.model_type != "student":
+        raise CheckpointError(
+            f"{w_path.parent}: a {config.model_type} network needs torch; only a student "
+            "runs with numpy"
+        )
+    return NumpyStudent(read_state_dict(w_path), str(w_path)), config
+
+
+def segment_trinary(net: NumpyStudent, trinary: np.ndarray) -> np.ndarray:
+    """(rows, cols) float32 collision probabilities of a trinary map at the network's
+    resolution, NaN where it is unknown (as ``segment_window`` of the whole map)."""
+    t = np.asarray(trinary, dtype=np.float32)
+    if t.ndim != 2:
+        raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
+    from navstack.costmap import CellWindow
+
+    cv = lattice_canvas(padded_map(t), INPUT_SIZE, 0.0, CellWindow(0, t.shape[0], 0, t.shape[1]))
+    probs = net.probabilities(cv.values)[cv.out_u, cv.out_v]
+    probs[np.isnan(t) | (t == np.float32(UNKNOWN))] = np.nan
+    return probs
+
+
+def segment_map(
+    grid: OccupancyGrid, net: NumpyStudent, model_resolution: float = 0.05
+) -> np.ndarray:
+    """(rows, cols) float32 collision probabilities of an occupancy map on its own grid,
+    as :func:`navstack.learning.segmentation.segment_map` gives them for the student."""
+    trinary = grid.trinary()
+    work, work_info = resample_trinary(
+        trinary, grid.info, model_resolution, source=grid.meta.get("yaml")
+    )
+    probs = resample_back(segment_trinary(net, work), work_info, grid.info)
+    probs[np.isnan(trinary) | (trinary == np.float32(UNKNOWN))] = np.nan
+    return probs.astype(np.float32, copy=False)
+
+
+__all__ = [
+    "NumpyStudent",
+    "faster_than_torch",
+    "load",
+    "matmul_rate",
+    "pass_flops",
+    "read_state_dict",
+    "segment_map",
+    "segment_trinary",
+]
