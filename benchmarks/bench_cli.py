@@ -1,11 +1,13 @@
 """Whole-process start-up: ``navstack segment`` on a 100 x 100 map, as a user runs it.
 
 Times, each a fresh process (the median of ``--repeats``): ``navstack segment MAP --out OUT``
-with its defaults on a map it has not seen (the network runs: torch is imported, the bundled
-checkpoint loaded, the map segmented at 8 orientations), the same command again (the
-finished scores come from ``.navstack-cache/`` beside the map: no torch), and ``--no-cache``
-(every call segments). Baseline, measured in the same run: ``python -c pass``, the floor
-any command pays. Target (issue 10): ``navstack segment`` with defaults <= 0.6 s.
+with its defaults on a map it has not seen (the bundled student runs, with numpy when the
+probe says so: no torch), the same command again (the finished scores come from
+``.navstack-cache/`` beside the map), ``--no-cache`` (every call segments), ``--runtime
+torch``, and the plain implementation of the paper's method (``benchmarks/plain_segment.py``:
+torch, the paper's network, 8 rotated maps). Baselines, measured in the same run: ``python -c
+pass``, the floor any command pays, and that plain implementation. Targets (issue 10):
+``navstack segment`` with defaults <= 0.6 s, and >= 8x faster than the plain implementation.
 
     python benchmarks/bench_cli.py [--repeats 3]
 """
@@ -50,7 +52,10 @@ def make_map(folder: Path) -> Path:
 
 
 def _time(cmd: list[str]) -> float:
-    env = {**os.environ, "MPLBACKEND": "Agg"}
+    # Python's default bytecode caching, as on a user's machine (this one's environment turns
+    # it off, which makes every process compile navstack's modules again)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["MPLBACKEND"] = "Agg"
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     return time.perf_counter() - t0
@@ -64,13 +69,19 @@ def measure(repeats: int) -> dict[str, float]:
         seg = [sys.executable, "-m", "navstack.cli", "segment", str(map_yaml)]
         out = ["--out", str(folder / "out.yaml")]
         cache = folder / ".navstack-cache"
-        times: dict[str, list[float]] = {"python": [], "first": [], "again": [], "no_cache": []}
+        plain = [sys.executable, str(Path(__file__).resolve().parent / "plain_segment.py")]
+        keys = ("python", "first", "again", "no_cache", "torch", "plain")
+        times: dict[str, list[float]] = {k: [] for k in keys}
+        _time(seg + out + ["--no-cache"])  # warm-up: bytecode written, files in the page cache
+        _time([*plain, str(map_yaml), str(folder / "plain.npy")])
         for _ in range(repeats):
             times["python"].append(_time([sys.executable, "-c", "pass"]))
             shutil.rmtree(cache, ignore_errors=True)
             times["first"].append(_time(seg + out))
             times["again"].append(_time(seg + out))
             times["no_cache"].append(_time([*seg, *out, "--no-cache"]))
+            times["torch"].append(_time([*seg, *out, "--no-cache", "--runtime", "torch"]))
+            times["plain"].append(_time([*plain, str(map_yaml), str(folder / "plain.npy")]))
         return {k: statistics.median(v) for k, v in times.items()}
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -95,12 +106,29 @@ def suite(*, repeats: int, quick: bool):
         ),
         Row(
             "cli",
-            f"navstack segment, {SIZE} x {SIZE} map never seen (defaults: torch, network)",
+            f"navstack segment, {SIZE} x {SIZE} map never seen (defaults: the student, numpy)",
             t["first"],
             "s",
             base,
             t["python"],
             target=target,
+        ),
+        Row(
+            "cli",
+            f"navstack segment, {SIZE} x {SIZE} map never seen, against the paper's method",
+            t["first"],
+            "s",
+            "plain implementation (torch, paper network, 8 rotated maps; plain_segment.py)",
+            t["plain"],
+            target=Target(">=", 8.0, "ratio"),
+        ),
+        Row(
+            "cli",
+            f"navstack segment --no-cache --runtime torch, {SIZE} x {SIZE} map",
+            t["torch"],
+            "s",
+            "the same with the default runtime (numpy here)",
+            t["no_cache"],
         ),
         Row(
             "cli",
@@ -123,6 +151,8 @@ def main(argv: list[str] | None = None) -> int:
         ("first", "navstack segment, map never seen"),
         ("again", "navstack segment, map segmented before"),
         ("no_cache", "navstack segment --no-cache"),
+        ("torch", "navstack segment --no-cache --runtime torch"),
+        ("plain", "plain implementation of the paper's method (plain_segment.py)"),
     ):
         print(f"{what}: {t[key]:.3f} s ({t[key] / t['python']:.1f}x python start-up)")
     return 0

@@ -45,15 +45,17 @@ def _cmd_world(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_world(sub) -> None:
-    from sims.worlds import CATEGORIES, NAMED_WORLDS
-
+def _add_world(sub, full: bool = True) -> None:
     p = sub.add_parser(
         "world",
         help="generate a furnished room, its occupancy map and ground truth",
         description="Generate a procedural room, explore it with the 2D laser and write "
         "world.json, occupancy.yaml/.pgm, collision.yaml/.pgm and world.png.",
     )
+    if not full:  # another command runs: its choices would import the simulator
+        return
+    from sims.worlds import CATEGORIES, NAMED_WORLDS
+
     p.add_argument("--category", default="office", choices=CATEGORIES + NAMED_WORLDS)
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
@@ -153,9 +155,7 @@ def _add_tree(sub) -> None:
     p.set_defaults(handler=_cmd_tree)
 
 
-def _add_collect(sub) -> None:
-    from sims.collect_cli import add_collect_arguments
-
+def _add_collect(sub, full: bool = True) -> None:
     p = sub.add_parser(
         "collect",
         help="collect bump examples by teleport-and-drive in a world split",
@@ -163,6 +163,10 @@ def _add_collect(sub) -> None:
         "bumps are collision examples, every second of free driving gives free examples. "
         "Writes per-world occupancy maps and an example table.",
     )
+    if not full:  # another command runs: its arguments would import the simulator
+        return
+    from sims.collect_cli import add_collect_arguments
+
     add_collect_arguments(p)
 
 
@@ -600,20 +604,36 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: Commands whose arguments import the simulator: built whole only when they run (or for help).
+_HEAVY = {"world": _add_world, "collect": _add_collect}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``navstack`` parser; given the ``command`` about to run, the other commands whose
+    arguments import the simulator get their name and help only."""
     parser = _Parser(
         prog="navstack",
         description="2D navigation with a learned-collision costmap layer, and its simulator.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in _COMMANDS:
-        add(sub)
+        name = next((k for k, f in _HEAVY.items() if f is add), None)
+        if name is None:
+            add(sub)
+        else:
+            add(sub, full=command is None or command == name)
     return parser
+
+
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word), or None (options only: help)."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``navstack`` console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(_command(argv))
     args = parser.parse_args(argv)
     try:
         return int(args.handler(args) or 0)

@@ -15,7 +15,6 @@ import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, is_dataclass
-from importlib.metadata import EntryPoint, entry_points
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
@@ -26,6 +25,8 @@ from navstack.grid import GridInfo, OccupancyGrid, sample_grid
 from navstack.schema import from_dict
 
 if TYPE_CHECKING:
+    from importlib.metadata import EntryPoint
+
     from navstack.experience import CollisionExample
     from navstack.observations import Bump, LaserObservation
 
@@ -649,6 +650,8 @@ def layer_registry() -> dict[str, EntryPoint]:
 
     Call ``layer_registry.cache_clear()`` after installing a plugin in a running process.
     """
+    from importlib.metadata import entry_points  # 13 ms to import: only when layers are built
+
     found: dict[str, EntryPoint] = {}
     for ep in entry_points(group=LAYER_ENTRY_POINT_GROUP):
         found.setdefault(ep.name, ep)

@@ -142,7 +142,19 @@ def fit_isotonic(scores: np.ndarray, labels: np.ndarray, *, fitted_on: str = "")
             )
         )
         uniq, fit = uniq[qs], fit[qs]
+    uniq, fit = thin_knots(uniq, fit)
     return Calibration("isotonic", tuple(uniq.tolist()), tuple(fit.tolist()), fitted_on=fitted_on)
+
+
+def thin_knots(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The knots of a piecewise-linear function without those inside a flat run (a knot whose
+    neighbours have its value): the same function under ``np.interp``, fewer lines in
+    config.yml (a third of them for the bundled models' step-shaped isotonic fits)."""
+    x, y = np.asarray(x), np.asarray(y)
+    keep = np.ones(len(y), dtype=bool)
+    if len(y) > 2:
+        keep[1:-1] = ~((y[1:-1] == y[:-2]) & (y[1:-1] == y[2:]))
+    return x[keep], y[keep]
 
 
 def fit_temperature(scores: np.ndarray, labels: np.ndarray, *, fitted_on: str = "") -> Calibration:

@@ -34,6 +34,10 @@ from navstack.learning.resample import resample_back, resample_trinary
 DILATIONS = (1, 2, 4, 8, 16, 16)
 INPUT_SIZE = 96
 HEAD_WIDTH = 32
+#: Input channels up to which a convolution runs as one product over its nine stacked views
+#: (the first layer's single channel: 3x faster so); wider ones run tap by tap, whose smaller
+#: copies beat the stacked product (measured: 1.2-3.2x on every wider layer here).
+IM2COL_MAX_CHANNELS = 4
 #: Floats of one layer's activations in one row band (~32 MB; a band is never thinner than
 #: the 94 rows of its receptive-field halo, so at most half of its work is halo).
 BAND_FLOATS = 1 << 23
@@ -173,9 +177,11 @@ class NumpyStudent:
                 raise bad(f"tensor '{k}' has shape {list(w[k].shape)}, expected {list(shape)}")
             if not np.isfinite(w[k]).all():
                 raise bad(f"tensor '{k}' holds NaN or infinite values")
-        # per convolution: the nine (cout, cin) matrices of its taps (ky, kx), bias, dilation
+        # per convolution: its (cout, 9 cin) matrix (column ci * 9 + ky * 3 + kx), the nine
+        # (cout, cin) matrices of its taps (ky, kx), bias, dilation
         self._convs = [
             (
+                w[_conv_keys(i)[0]].reshape(w[_conv_keys(i)[0]].shape[0], -1),
                 [
                     np.ascontiguousarray(w[_conv_keys(i)[0]][:, :, ky, kx])
                     for ky in range(3)
@@ -190,7 +196,7 @@ class NumpyStudent:
         # the collision logit minus the free one: softmax's collision probability is its sigmoid
         ow, ob = w["out.weight"][:, :, 0, 0], w["out.bias"]
         self._out = (ow[1] - ow[0], float(ob[1] - ob[0]))
-        self.widths = tuple(int(taps[0].shape[0]) for taps, _, _ in self._convs)
+        self.widths = tuple(int(m.shape[0]) for m, _, _, _ in self._convs)
         self.fingerprint = _fingerprint(w)
 
     def probabilities(self, canvas: np.ndarray) -> np.ndarray:
@@ -210,16 +216,24 @@ class NumpyStudent:
 
     def _band(self, x: np.ndarray) -> np.ndarray:
         a = x[None]
-        for taps, b, d in self._convs:
+        for mat, taps, b, d in self._convs:
             c, h, w = a.shape
             ho, wo = h - 2 * d, w - 2 * d
-            y = np.empty((b.shape[0], ho * wo), dtype=np.float32)
-            y[:] = b[:, None]
-            view = np.empty((c, ho, wo), dtype=np.float32)
-            for k, tap in enumerate(taps):
-                ky, kx = divmod(k, 3)
-                view[:] = a[:, ky * d : ky * d + ho, kx * d : kx * d + wo]
-                y += tap @ view.reshape(c, ho * wo)
+            if c <= IM2COL_MAX_CHANNELS:  # one product over the nine stacked views
+                cols = np.empty((c, 9, ho, wo), dtype=np.float32)
+                for k in range(9):
+                    ky, kx = divmod(k, 3)
+                    cols[:, k] = a[:, ky * d : ky * d + ho, kx * d : kx * d + wo]
+                y = mat @ cols.reshape(c * 9, ho * wo)
+                y += b[:, None]
+            else:  # tap by tap, in a ninth of the memory
+                y = np.empty((b.shape[0], ho * wo), dtype=np.float32)
+                y[:] = b[:, None]
+                view = np.empty((c, ho, wo), dtype=np.float32)
+                for k, tap in enumerate(taps):
+                    ky, kx = divmod(k, 3)
+                    view[:] = a[:, ky * d : ky * d + ho, kx * d : kx * d + wo]
+                    y += tap @ view.reshape(c, ho * wo)
             np.maximum(y, 0.0, out=y)
             a = y.reshape(-1, ho, wo)
         c, h, w = a.shape
@@ -241,7 +255,7 @@ def pass_flops(net: NumpyStudent, rows: int, cols: int) -> int:
     """Multiply-add FLOPs of one pass over a (rows, cols) map at the network's resolution."""
     total, h, w = 0, rows + 2 * sum(DILATIONS), cols + 2 * sum(DILATIONS)
     cin = 1
-    for (_taps, _, d), cout in zip(net._convs, net.widths, strict=True):
+    for (_mat, _taps, _, d), cout in zip(net._convs, net.widths, strict=True):
         h, w = h - 2 * d, w - 2 * d
         total += 2 * 9 * cin * cout * h * w
         cin = cout
@@ -255,14 +269,14 @@ def matmul_rate() -> float:
 
     rng = np.random.default_rng(0)
     a = rng.random((48, 48), dtype=np.float32)
-    b = rng.random((48, 16384), dtype=np.float32)
+    b = rng.random((48, 8192), dtype=np.float32)
     a @ b  # warm the BLAS threads
     best = math.inf
     for _ in range(3):
         t0 = time.perf_counter()
         a @ b
         best = min(best, time.perf_counter() - t0)
-    return 2 * 48 * 48 * 16384 / max(best, 1e-9)
+    return 2 * 48 * 48 * 8192 / max(best, 1e-9)
 
 
 #: The pass's time over its FLOPs at the probed matmul rate (the taps' copies, the smaller
@@ -310,10 +324,18 @@ def segment_trinary(net: NumpyStudent, trinary: np.ndarray) -> np.ndarray:
         raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
     from navstack.costmap import CellWindow
 
-    cv = lattice_canvas(padded_map(t), INPUT_SIZE, 0.0, CellWindow(0, t.shape[0], 0, t.shape[1]))
-    probs = net.probabilities(cv.values)[cv.out_u, cv.out_v]
-    probs[np.isnan(t) | (t == np.float32(UNKNOWN))] = np.nan
-    return probs
+    unknown = np.isnan(t) | (t == np.float32(UNKNOWN))
+    out = np.full(t.shape, np.nan, dtype=np.float32)
+    rows, cols = np.nonzero((~unknown).any(axis=1))[0], np.nonzero((~unknown).any(axis=0))[0]
+    if len(rows) == 0:
+        return out
+    # only the known cells' bounding box: its canvas reads the map around it as the whole
+    # map's does, so its outputs are the same
+    win = CellWindow(int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+    cv = lattice_canvas(padded_map(t), INPUT_SIZE, 0.0, win)
+    out[win.slices] = net.probabilities(cv.values)[cv.out_u, cv.out_v]
+    out[unknown] = np.nan
+    return out
 
 
 def segment_map(

@@ -148,3 +148,24 @@ def test_the_calibration_chosen_is_the_one_that_generalises_across_maps():
     assert set(errors) == {"isotonic", "temperature"}
     assert cal.method == min(errors, key=errors.get)
     assert expected_calibration_error(cal.apply(s), y) < 0.03
+
+
+def test_thinned_knots_give_the_same_function_with_fewer_knots():
+    from navstack.learning.calibration import thin_knots
+
+    x = np.linspace(0.0, 1.0, 12)
+    y = np.array([0.0, 0.0, 0.0, 0.1, 0.1, 0.1, 0.1, 0.4, 0.5, 0.5, 0.5, 1.0])
+    tx, ty = thin_knots(x, y)
+    assert len(tx) == 8 and tx[0] == 0.0 and tx[-1] == 1.0
+    q = np.random.default_rng(0).random(10_000) * 1.2 - 0.1
+    np.testing.assert_array_equal(np.interp(q, tx, ty), np.interp(q, x, y))
+    assert thin_knots(x[:2], y[:2])[0].tolist() == x[:2].tolist()
+
+
+def test_the_bundled_students_calibration_has_no_knot_inside_a_flat_run():
+    from navstack.learning import BUNDLED_MODEL
+    from navstack.learning.checkpoint import read_checkpoint
+
+    cal = read_checkpoint(BUNDLED_MODEL)[0].calibration
+    y = np.asarray(cal.y)
+    assert not ((y[1:-1] == y[:-2]) & (y[1:-1] == y[2:])).any()

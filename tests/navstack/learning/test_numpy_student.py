@@ -192,3 +192,18 @@ def test_runtime_numpy_with_the_paper_network_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1
     assert "--runtime numpy runs a student network only" in err and "dilated_fcn_lenet" in err
+
+
+def test_only_the_known_cells_box_is_run_and_it_equals_the_whole_pass(bundled):
+    torch_net, np_net = bundled
+    grid = _room(seed=9)
+    data = grid.data.copy()
+    data[:17, :] = np.nan  # unknown rows and columns around the known part
+    data[:, 70:] = np.nan
+    boxed = OccupancyGrid(grid.info, data)
+    got = numpy_student.segment_map(boxed, np_net, 0.05)
+    want = segment_map(boxed, torch_net, 0.05).data
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    np.testing.assert_allclose(got, want, atol=2e-5, rtol=0)
+    empty = OccupancyGrid(grid.info, np.full_like(data, np.nan))
+    assert np.isnan(numpy_student.segment_map(empty, np_net, 0.05)).all()
