@@ -1,6 +1,6 @@
 """A single-pass student of the bundled network: distil, calibrate, compare, ship.
 
-    python experiments/distill.py                 # about 10 minutes on a 2-core machine
+    python experiments/distill.py                 # about 15 minutes on a 2-core machine
     python experiments/distill.py --smoke --results /tmp/d --out /tmp/d/student   # seconds
 
 The teacher (the bundled dilated FCN, or ``--teacher``) segments the training split's maps at

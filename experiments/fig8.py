@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-category", type=int, default=common.Scale.per_category)
     ap.add_argument("--examples", type=int, default=common.Scale.examples)
     ap.add_argument("--epochs", type=int, default=common.Scale.epochs)
-    ap.add_argument("--bundled", default=None, help="the recommended model (default: bundled)")
+    ap.add_argument("--bundled", default=None, help="navstack's trained paper network (default)")
     ap.add_argument("--smoke", action="store_true", help="tiny data, n = 20, 4 bumps")
     ap.add_argument("--work", default=str(common.WORK))
     ap.add_argument("--results", default=str(common.RESULTS))

@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--bundled",
         default=None,
-        help="checkpoint of the recommended model (default: the bundled one)",
+        help="checkpoint of navstack's trained paper network (default: dilated_fcn_lenet_60)",
     )
     ap.add_argument("--smoke", action="store_true", help="tiny data, n = 20, one test map")
     ap.add_argument("--work", default=str(common.WORK))
