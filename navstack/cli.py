@@ -316,28 +316,36 @@ def _cmd_segment(args: argparse.Namespace) -> int:
 
 def _segment_model(checkpoint, runtime: str, grid):
     """(network, config) for ``navstack segment``: a student checkpoint runs with numpy when
-    ``runtime`` says so, or (``auto``) when a probe finds numpy done before torch would have
-    started; anything else with torch."""
+    ``runtime`` says so, or (``auto``) when torch is not loaded yet, numpy can read the
+    checkpoint and a probe finds numpy done before torch would have started; anything else
+    with torch."""
     import math
 
     from navstack.learning.checkpoint import load_checkpoint, read_checkpoint
 
     cfg, _ = read_checkpoint(checkpoint)  # a broken config fails here, without torch
-    if runtime == "numpy" or (runtime == "auto" and cfg.model_type == "student"):
+    if runtime == "numpy" and cfg.model_type != "student":
+        raise NavstackError(
+            f"{checkpoint}: --runtime numpy runs a student network only; this checkpoint "
+            f"holds a {cfg.model_type} (use --runtime torch or auto)"
+        )
+    if runtime == "numpy" or (
+        runtime == "auto" and cfg.model_type == "student" and "torch" not in sys.modules
+    ):
+        from navstack.errors import CheckpointError
         from navstack.learning import numpy_student
 
-        if runtime == "numpy" and cfg.model_type != "student":
-            raise NavstackError(
-                f"{checkpoint}: --runtime numpy runs a student network only; this checkpoint "
-                f"holds a {cfg.model_type} (use --runtime torch or auto)"
-            )
-        net, cfg = numpy_student.load(checkpoint)
-        if runtime == "numpy" or "torch" in sys.modules:
-            return net, cfg
-        scale = grid.info.resolution / cfg.resolution  # the map as the network reads it
-        rows, cols = (math.ceil(n * scale) for n in grid.info.shape)
-        if numpy_student.faster_than_torch(net, rows, cols):
-            return net, cfg
+        try:
+            net, cfg = numpy_student.load(checkpoint)
+        except CheckpointError:
+            if runtime == "numpy":
+                raise
+            net = None  # a checkpoint only torch reads (bf16, an old format): torch runs it
+        if net is not None:
+            scale = grid.info.resolution / cfg.resolution  # the map as the network reads it
+            rows, cols = (math.ceil(n * scale) for n in grid.info.shape)
+            if runtime == "numpy" or numpy_student.faster_than_torch(net, rows, cols):
+                return net, cfg
     return load_checkpoint(checkpoint)
 
 

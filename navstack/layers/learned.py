@@ -235,6 +235,15 @@ class LearnedLayer(CostLayer):
     ) -> None:
         super().__init__(params, name=name, combination=combination, enabled=enabled)
         self._lock = threading.Lock()
+        if self.params.online:
+            if model is not None:
+                self._check_online(model, "model")
+            elif self.params.model:  # refused when the config is read, not at the first bump
+                from navstack.learning.checkpoint import read_checkpoint
+
+                cfg, _ = read_checkpoint(self.params.model)
+                if cfg.model_type == "student":
+                    self._check_online(cfg, self.params.model)
         self._model = model
         self._model_resolution = 0.05
         self._calibration: Calibration | None = None
@@ -454,20 +463,29 @@ class LearnedLayer(CostLayer):
 
             path = model_folder(self.params)
             model, cfg = load_checkpoint(path)
-            if self.params.online and getattr(model, "orientation_free", False):
-                raise FieldError(
-                    "online",
-                    f"{path}: a {cfg.model_type} network has no per-heading output to learn a "
-                    "bump's heading; fine-tune a per-heading network (model: null uses the "
-                    "paper's)",
-                )
+            if self.params.online:
+                self._check_online(model, path)
             self._model = model
             self._model_resolution = float(cfg.resolution)
             self._calibration = cfg.calibration
         return self._model
 
+    @staticmethod
+    def _check_online(model, source) -> None:
+        """FieldError naming ``online`` when ``model`` (a network or its config) is one a bump
+        cannot teach: a heading-free student."""
+        kind = getattr(model, "model_type", "")
+        if kind == "student" or getattr(model, "orientation_free", False):
+            raise FieldError(
+                "online",
+                f"{source}: a {kind} network has no per-heading output to learn a bump's "
+                "heading; fine-tune a per-heading network (model: null uses the paper's)",
+            )
+
     def set_model(self, model, *, resolution: float | None = None) -> None:
         """Swap in a new network (atomically: between two updates) and re-segment the map."""
+        if self.params.online:
+            self._check_online(model, "set_model")
         with self._lock:
             self._model = model
             if resolution is not None:

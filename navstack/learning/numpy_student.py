@@ -17,6 +17,7 @@ import io
 import math
 import pickle
 import zipfile
+import zlib
 from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
@@ -29,6 +30,7 @@ from navstack.grid import UNKNOWN, OccupancyGrid
 from navstack.learning.checkpoint import ModelConfig, check_weights_file, read_checkpoint
 from navstack.learning.patches import lattice_canvas, padded_map
 from navstack.learning.resample import resample_back, resample_trinary
+from navstack.limits import MAX_WEIGHTS_BYTES
 
 #: The student's dilations and input size (``navstack.learning.models.StudentNet``).
 DILATIONS = (1, 2, 4, 8, 16, 16)
@@ -38,8 +40,8 @@ HEAD_WIDTH = 32
 #: (the first layer's single channel: 3x faster so); wider ones run tap by tap, whose smaller
 #: copies beat the stacked product (measured: 1.2-3.2x on every wider layer here).
 IM2COL_MAX_CHANNELS = 4
-#: Floats of one layer's activations in one row band (~32 MB; a band is never thinner than
-#: the 94 rows of its receptive-field halo, so at most half of its work is halo).
+#: Floats of one layer's activations in one tile (~32 MB; a tile is never narrower than the
+#: 94 cells of its receptive-field halo).
 BAND_FLOATS = 1 << 23
 
 _STORAGES = {
@@ -49,15 +51,42 @@ _STORAGES = {
 }
 
 
-class _Tensor:
-    """What the unpickler rebuilds for a tensor: its storage key, offset, shape and strides."""
+#: Most dimensions a tensor of a state dict may have here.
+MAX_DIMS = 8
 
-    def __init__(self, storage: tuple, offset: int, size: tuple, stride: tuple) -> None:
-        self.storage, self.offset, self.size, self.stride = storage, offset, size, stride
+
+def _int(v: Any) -> int:
+    """``v`` if it is a plain int (not a bool); TypeError otherwise."""
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise TypeError(f"expected an integer, got {type(v).__name__}")
+    return v
+
+
+class _Tensor:
+    """What the unpickler rebuilds for a tensor: its storage, offset, shape and strides, each
+    checked to be what torch writes (ints, at most MAX_DIMS dimensions, the storage a
+    ``persistent_load`` result)."""
+
+    def __init__(self, storage: Any, offset: Any, size: Any, stride: Any) -> None:
+        if not (isinstance(storage, _Storage) and isinstance(size, tuple)):
+            raise TypeError("not a tensor of a plain state dict")
+        if not isinstance(stride, tuple) or len(size) != len(stride) or len(size) > MAX_DIMS:
+            raise TypeError(f"a tensor of {len(size)} sizes and {len(stride)} strides")
+        self.storage = storage
+        self.offset = _int(offset)
+        self.size = tuple(_int(n) for n in size)
+        self.stride = tuple(_int(n) for n in stride)
+
+
+class _Storage:
+    """A storage a tensor refers to: its type, its key in the archive, its element count."""
+
+    def __init__(self, kind: str, key: str, numel: int) -> None:
+        self.kind, self.key, self.numel = kind, key, numel
 
 
 def _rebuild_tensor_v2(storage, offset, size, stride, requires_grad=False, hooks=None, *_):
-    return _Tensor(storage, int(offset), tuple(size), tuple(stride))
+    return _Tensor(storage, offset, size, stride)
 
 
 class _StateUnpickler(pickle.Unpickler):
@@ -74,16 +103,35 @@ class _StateUnpickler(pickle.Unpickler):
 
     def persistent_load(self, pid: Any) -> Any:
         if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
-            raise pickle.UnpicklingError(f"unexpected persistent id {pid!r}")
+            raise pickle.UnpicklingError(f"unexpected persistent id {pid!r:.80}")
         _, kind, key, _location, numel = pid
-        if kind not in _STORAGES:
-            raise pickle.UnpicklingError(f"a storage of type {kind!r}")
-        return (kind, str(key), int(numel))
+        if not (isinstance(kind, str) and kind in _STORAGES and isinstance(key, str)):
+            raise pickle.UnpicklingError(f"a storage of type {kind!r:.40}")
+        return _Storage(kind, key, _int(numel))
+
+
+#: What reading a damaged or hostile archive may raise besides the checks' own errors.
+_READ_ERRORS = (
+    pickle.UnpicklingError,
+    EOFError,
+    TypeError,
+    ValueError,
+    AttributeError,
+    OverflowError,
+    KeyError,
+    IndexError,
+    NotImplementedError,
+    RuntimeError,
+    OSError,
+    zipfile.BadZipFile,
+    zlib.error,
+)
 
 
 def read_state_dict(path: str | Path) -> dict[str, np.ndarray]:
     """{name: float32 array} of a ``torch.save``'d state dict, without torch; CheckpointError
-    naming the file for anything that is not a plain state dict of float tensors."""
+    naming the file for anything that is not a plain state dict of float tensors, and for
+    tensors holding more elements in all than the weights-size limit allows."""
     path = Path(path)
     check_weights_file(path)
 
@@ -91,51 +139,68 @@ def read_state_dict(path: str | Path) -> dict[str, np.ndarray]:
         return CheckpointError(f"{path}: {what}")
 
     try:
-        with zipfile.ZipFile(path) as z:
-            names = z.namelist()
-            pkl = [n for n in names if n.endswith("/data.pkl") and n.count("/") == 1]
-            if len(pkl) != 1:
-                raise bad("not a torch zip archive (no <root>/data.pkl)")
-            root = pkl[0].split("/")[0]
-            order = f"{root}/byteorder"
-            if order in names and z.read(order).strip() not in (b"little", b""):
-                raise bad("stored big-endian; load it with torch")
-            try:
-                obj = _StateUnpickler(io.BytesIO(z.read(pkl[0]))).load()
-            except (pickle.UnpicklingError, EOFError, TypeError, ValueError, AttributeError) as e:
-                raise bad(f"corrupt or not a plain state dict (unpickling failed: {e})") from None
-            if (
-                isinstance(obj, Mapping)
-                and "state_dict" in obj
-                and isinstance(obj["state_dict"], Mapping)
-            ):
-                obj = obj["state_dict"]
-            if not isinstance(obj, Mapping):
-                raise bad(f"expected a state dict (name -> tensor), got {type(obj).__name__}")
-            out: dict[str, np.ndarray] = {}
-            for k, t in obj.items():
-                if not isinstance(k, str) or not isinstance(t, _Tensor):
-                    raise bad(f"entry {k!r}: expected a tensor")
-                kind, key, numel = t.storage
-                raw = z.read(f"{root}/data/{key}")
-                dtype = np.dtype(_STORAGES[kind]).newbyteorder("<")
-                if len(raw) < numel * dtype.itemsize:
+        return _read_state(path, bad)
+    except CheckpointError:
+        raise
+    except MemoryError:
+        raise bad("its tensors do not fit in memory") from None
+    except _READ_ERRORS as e:
+        text = str(e).splitlines()[0][:200] if str(e) else type(e).__name__
+        raise bad(f"corrupt or not a plain state dict ({text})") from None
+
+
+def _read_state(path: Path, bad) -> dict[str, np.ndarray]:
+    with zipfile.ZipFile(path) as z:
+        names = set(z.namelist())
+        pkl = [n for n in names if n.endswith("/data.pkl") and n.count("/") == 1]
+        if len(pkl) != 1:
+            raise bad("not a torch zip archive (no <root>/data.pkl)")
+        root = pkl[0].split("/")[0]
+        order = f"{root}/byteorder"
+        if order in names and z.read(order).strip() not in (b"little", b""):
+            raise bad("stored big-endian; load it with torch")
+        obj = _StateUnpickler(io.BytesIO(z.read(pkl[0]))).load()
+        for wrapper in ("state_dict", "model_state_dict", "model"):  # as load_checkpoint
+            if isinstance(obj, Mapping) and isinstance(obj.get(wrapper), Mapping):
+                obj = obj[wrapper]
+                break
+        if not isinstance(obj, Mapping):
+            raise bad(f"expected a state dict (name -> tensor), got {type(obj).__name__}")
+        budget = MAX_WEIGHTS_BYTES // 4  # float32 elements in all, as the file-size limit
+        storages: dict[str, np.ndarray] = {}
+        out: dict[str, np.ndarray] = {}
+        for k, t in obj.items():
+            if not isinstance(k, str) or not isinstance(t, _Tensor):
+                raise bad(f"entry {str(k)[:60]!r}: expected a tensor")
+            st = t.storage
+            count = math.prod(t.size)
+            if min(t.size, default=1) < 0 or min(t.stride, default=0) < 0 or t.offset < 0:
+                raise bad(f"tensor '{k}': negative size, stride or offset")
+            budget -= count
+            if budget < 0 or count > st.numel:
+                raise bad(f"tensor '{k}': more elements than its storage or the limit allows")
+            dtype = np.dtype(_STORAGES[st.kind]).newbyteorder("<")
+            flat = storages.get(st.key)
+            if flat is None:
+                member = f"{root}/data/{st.key}"
+                if member not in names:
+                    raise bad(f"tensor '{k}': its storage {st.key!r:.40} is missing")
+                raw = z.read(member)
+                if len(raw) < st.numel * dtype.itemsize:
                     raise bad(f"tensor '{k}': its storage is truncated")
-                flat = np.frombuffer(raw, dtype=dtype, count=numel)
-                if any(s < 0 for s in t.size) or any(s < 0 for s in t.stride):
-                    raise bad(f"tensor '{k}': negative size or stride")
-                last = t.offset + sum((n - 1) * s for n, s in zip(t.size, t.stride, strict=True))
-                if math.prod(t.size) and not 0 <= t.offset <= last < numel:
-                    raise bad(f"tensor '{k}': reaches past its storage")
-                arr = np.lib.stride_tricks.as_strided(
-                    flat[t.offset :] if math.prod(t.size) else flat[:0],
-                    shape=t.size,
-                    strides=tuple(s * dtype.itemsize for s in t.stride),
-                )
-                out[k.removeprefix("module.")] = np.array(arr, dtype=np.float32)
-    except (zipfile.BadZipFile, KeyError, OSError) as e:
-        raise bad(f"corrupt or not a torch file ({e})") from None
-    return out
+                flat = storages[st.key] = np.frombuffer(raw, dtype=dtype, count=st.numel)
+            if flat.dtype != dtype or len(flat) != st.numel:
+                raise bad(f"tensor '{k}': its storage is read as two different types")
+            last = t.offset + sum((n - 1) * s for n, s in zip(t.size, t.stride, strict=True))
+            if count and not last < st.numel:
+                raise bad(f"tensor '{k}': reaches past its storage")
+            arr = np.lib.stride_tricks.as_strided(
+                flat[t.offset :] if count else flat[:0],
+                shape=t.size,
+                strides=tuple(s * dtype.itemsize for s in t.stride),
+            )
+            out[k.removeprefix("module.")] = np.array(arr, dtype=np.float32)
+        return out
 
 
 def _conv_keys(i: int) -> tuple[str, str]:
@@ -206,12 +271,16 @@ class NumpyStudent:
             raise ValueError(f"NumpyStudent expects (H, W) input with H, W >= 96, got {x.shape}")
         x = x[1:, 1:]
         halo = 2 * sum(DILATIONS)
-        rows_out, cols = x.shape[0] - halo, x.shape[1]
-        band = max(halo, BAND_FLOATS // (max(self.widths) * cols) - halo)
-        out = np.empty((rows_out, cols - halo), dtype=np.float32)
-        for r in range(0, rows_out, band):
-            k = min(band, rows_out - r)
-            out[r : r + k] = self._band(x[r : r + k + halo])
+        rows_out, cols_out = x.shape[0] - halo, x.shape[1] - halo
+        # square tiles whose activations (widest layer, halo included) fit BAND_FLOATS,
+        # never thinner than the halo, so at most about half a tile's work is halo
+        side = max(halo, math.isqrt(BAND_FLOATS // max(self.widths)) - halo)
+        out = np.empty((rows_out, cols_out), dtype=np.float32)
+        for r in range(0, rows_out, side):
+            k = min(side, rows_out - r)
+            for c in range(0, cols_out, side):
+                m = min(side, cols_out - c)
+                out[r : r + k, c : c + m] = self._band(x[r : r + k + halo, c : c + m + halo])
         return out
 
     def _band(self, x: np.ndarray) -> np.ndarray:
@@ -242,7 +311,7 @@ class NumpyStudent:
         y += hb[:, None]
         np.maximum(y, 0.0, out=y)
         ow, ob = self._out
-        logit = ow @ y + np.float32(ob)
+        logit = np.clip(ow @ y + np.float32(ob), -80.0, 80.0)  # exp stays finite in float32
         return (1.0 / (1.0 + np.exp(-logit))).astype(np.float32).reshape(h, w)
 
 
@@ -270,12 +339,15 @@ def matmul_rate() -> float:
     rng = np.random.default_rng(0)
     a = rng.random((48, 48), dtype=np.float32)
     b = rng.random((48, 8192), dtype=np.float32)
-    a @ b  # warm the BLAS threads
-    best = math.inf
-    for _ in range(3):
+    for _ in range(3):  # wake the BLAS threads: their first products are slow
+        a @ b
+    # the best of several (at least 8 products and 4 ms): a busy moment slows one, not all
+    best, n, t_end = math.inf, 0, time.perf_counter() + 0.004
+    while n < 8 or (time.perf_counter() < t_end and n < 64):
         t0 = time.perf_counter()
         a @ b
         best = min(best, time.perf_counter() - t0)
+        n += 1
     return 2 * 48 * 48 * 8192 / max(best, 1e-9)
 
 
@@ -285,13 +357,13 @@ PASS_OVERHEAD = 2.5
 
 
 def faster_than_torch(
-    net: NumpyStudent, rows: int, cols: int, *, torch_start_s: float = TORCH_START_S
+    net: NumpyStudent, rows: int, cols: int, *, torch_start_s: float | None = None
 ) -> bool:
     """Whether segmenting a (rows, cols) map (at the network's resolution) with numpy, at the
     rate a probe measures now, ends before a process that must import torch first would
     (torch's own pass taken as free)."""
     seconds = PASS_OVERHEAD * pass_flops(net, rows, cols) / matmul_rate()
-    return seconds < torch_start_s
+    return seconds < (TORCH_START_S if torch_start_s is None else torch_start_s)
 
 
 def _fingerprint(weights: Mapping[str, np.ndarray]) -> str:

@@ -289,10 +289,14 @@ def test_the_default_model_is_the_student_and_online_learning_fine_tunes_the_pap
     assert isinstance(LearnedLayer(LearnedParams()).model, StudentNet)
     online = LearnedLayer(LearnedParams(online=True, online_mode="sync"))
     assert online.model.model_type == "dilated_fcn_lenet"
-    # a heading-free network cannot learn a bump's heading: refused, naming the key
-    student = LearnedLayer(LearnedParams(model=str(BUNDLED_MODEL), online=True))
+    # a heading-free network cannot learn a bump's heading: refused when the layer is built
+    # (naming the key), given as a network, or swapped in
     with pytest.raises(FieldError, match=r"^online .*student_96.*per-heading"):
-        _ = student.model
+        LearnedLayer(LearnedParams(model=str(BUNDLED_MODEL), online=True))
+    with pytest.raises(FieldError, match=r"^online model: a student network"):
+        LearnedLayer(LearnedParams(online=True), model=StudentNet())
+    with pytest.raises(FieldError, match=r"^online set_model: a student network"):
+        online.set_model(StudentNet())
 
 
 def test_a_bad_model_path_is_a_checkpoint_error_naming_the_file(tmp_path):

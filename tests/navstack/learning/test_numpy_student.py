@@ -7,6 +7,7 @@ import pickle
 import subprocess
 import sys
 import zipfile
+from collections import OrderedDict
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +110,7 @@ def test_anything_but_a_plain_state_dict_is_refused_naming_the_file(tmp_path, ca
         numpy_student.read_state_dict(path)
     assert "ran code" not in capsys.readouterr().out
     (tmp_path / "noise.pkl").write_bytes(b"not a zip at all" * 10)
-    with pytest.raises(CheckpointError, match=r"noise\.pkl: corrupt or not a torch file"):
+    with pytest.raises(CheckpointError, match=r"noise\.pkl: corrupt or not a plain state dict"):
         numpy_student.read_state_dict(tmp_path / "noise.pkl")
     with pytest.raises(CheckpointError, match=r"model\.pkl: corrupt"):
         numpy_student.read_state_dict(_torch_zip(tmp_path, b"\x80\x02}q\x00(X"))
@@ -162,7 +163,9 @@ def test_the_segmentation_cache_keeps_the_runtimes_apart(bundled):
 
 CLI_WITHOUT_TORCH = """
 import sys
+import navstack.learning.numpy_student as ns
 from navstack.cli import main
+ns.TORCH_START_S = 1e9  # the auto choice itself, not a busy machine's probe, is under test
 rc = main(["segment", {map!r}, "--out", {out!r}])
 assert rc == 0, rc
 assert "torch" not in sys.modules, "navstack segment imported torch for the student"
@@ -207,3 +210,69 @@ def test_only_the_known_cells_box_is_run_and_it_equals_the_whole_pass(bundled):
     np.testing.assert_allclose(got, want, atol=2e-5, rtol=0)
     empty = OccupancyGrid(grid.info, np.full_like(data, np.nan))
     assert np.isnan(numpy_student.segment_map(empty, np_net, 0.05)).all()
+
+
+def _tensor_pickle(size, stride, numel=6, offset=0, entries=1) -> bytes:
+    """A data.pkl whose tensors are rebuilt from the given (possibly hostile) fields, as
+    torch.save writes them (the rebuild is pickled by name, never called here)."""
+    storage = object()
+
+    class Rebuild:
+        def __reduce__(self):
+            args = (storage, offset, size, stride, False, OrderedDict())
+            return (torch._utils._rebuild_tensor_v2, args)
+
+    class P(pickle._Pickler):  # the pure-Python pickler, for its persistent_id hook
+        def persistent_id(self, obj):
+            return ("storage", "FloatStorage", "0", "cpu", numel) if obj is storage else None
+
+    buf = io.BytesIO()
+    P(buf, protocol=2).dump({f"w{i}": Rebuild() for i in range(entries)})
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize(
+    ("size", "stride", "numel", "match"),
+    [
+        ((2**28,), (0,), 6, "more elements than its storage"),  # a tiny file, GBs of view
+        ((2,), (1, 1), 6, "corrupt or not a plain state dict"),  # sizes and strides disagree
+        (("2",), (1,), 6, "corrupt or not a plain state dict"),  # not an int
+        ((2**64,), (0,), 6, "more elements"),
+        ((2,), (2**70,), 6, "reaches past its storage"),
+        (tuple([1] * 100), tuple([1] * 100), 6, "corrupt or not a plain state dict"),
+        ((6,), (1,), 2**62, "truncated"),
+    ],
+)
+def test_hostile_tensor_fields_are_one_checkpoint_error(tmp_path, size, stride, numel, match):
+    raw = np.arange(6, dtype=np.float32).tobytes()
+    path = _torch_zip(tmp_path, _tensor_pickle(size, stride, numel), {"0": raw})
+    with pytest.raises(CheckpointError, match=match):
+        numpy_student.read_state_dict(path)
+
+
+def test_many_tensors_on_one_storage_read_it_once_and_stay_within_the_limit(tmp_path, monkeypatch):
+    raw = np.arange(6, dtype=np.float32).tobytes()
+    path = _torch_zip(tmp_path, _tensor_pickle((6,), (1,), entries=50), {"0": raw})
+    assert len(numpy_student.read_state_dict(path)) == 50
+    monkeypatch.setattr(numpy_student, "MAX_WEIGHTS_BYTES", 4 * 6 * 10)  # room for 10 of them
+    with pytest.raises(CheckpointError, match="more elements than its storage or the limit"):
+        numpy_student.read_state_dict(path)
+
+
+def test_auto_runs_with_torch_what_only_torch_reads_and_when_torch_is_loaded(tmp_path, capsys):
+    from navstack.cli import _segment_model, main
+    from navstack.learning.models import StudentNet as Torch
+
+    grid = _room(seed=10)
+    model = StudentNet(widths=(4, 4, 4, 4, 4, 4)).to(torch.bfloat16)
+    save_checkpoint(tmp_path / "bf16", model, ModelConfig.of_model(model, resolution=0.05))
+    net, _ = _segment_model(tmp_path / "bf16", "auto", grid)
+    assert isinstance(net, Torch)  # numpy cannot read bf16: torch runs it
+    # torch is loaded in this process already: auto takes it, numpy only when asked
+    assert isinstance(_segment_model(BUNDLED_MODEL, "auto", grid)[0], Torch)
+    assert isinstance(_segment_model(BUNDLED_MODEL, "numpy", grid)[0], numpy_student.NumpyStudent)
+    save_map(grid, tmp_path / "map.yaml")
+    rc = main(["segment", str(tmp_path / "map.yaml"), "--out", str(tmp_path / "o"),
+               "--model", str(tmp_path / "bf16"), "--runtime", "numpy"])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "BFloat16Storage" in err
