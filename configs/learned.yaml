@@ -24,9 +24,11 @@ costmap:
       orientations: 8
       # The score is a calibrated collision probability (navstack evaluate: ECE ~2%); cells
       # the map shows occupied score above every prediction. Settings chosen on the validation
-      # split's benchmark pairs (with the paper's network; the student on them: 94.7 % success,
-      # 0.197 collisions per run, against 92.0 % and 0.200).
-      threshold: 0.5             # LETHAL only where a collision is more likely than not
+      # split's benchmark pairs with the paper's network, the threshold again for the student
+      # (0.45 against 0.5: 94.7 % success and 0.184 collisions per run against 94.7 % and 0.197
+      # on 25 validation worlds, 97.8 % and 0.178 against 97.0 % and 0.200 on the val split;
+      # 0.40 and 0.35 lost goals).
+      threshold: 0.45            # LETHAL where a collision is about as likely as not
       graded: true               # below it, a cost in the robot's C-space the planner avoids
       graded_min: 0.3            #   when it can and crosses when it must
       graded_cost: 150

@@ -15,7 +15,7 @@ costmap:
       # The score is a calibrated collision probability (navstack evaluate: ECE ~2%; the
       # bundled model's never exceeds 0.53); cells the map shows occupied score above every
       # prediction. Settings chosen on the validation split's benchmark pairs.
-      threshold: 0.5             # LETHAL only where a collision is more likely than not
+      threshold: 0.45            # LETHAL where a collision is about as likely as not
       graded: true               # below it, a cost in the robot's C-space the planner avoids
       graded_min: 0.3            #   when it can and crosses when it must
       graded_cost: 150

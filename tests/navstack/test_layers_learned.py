@@ -333,7 +333,7 @@ def test_the_learned_config_builds_the_costmap_with_the_layer_in_order(tmp_path)
     ]
     learned = costmap.layer("learned_layer")
     assert isinstance(learned, LearnedLayer)
-    assert (learned.params.threshold, learned.params.orientations) == (0.5, 8)
+    assert (learned.params.threshold, learned.params.orientations) == (0.45, 8)
     params = learned.params
     assert params.graded and params.clear_swept and params.confirm_radius > 0
     assert learned.probabilities.shape == grid.info.shape and learned.segmentations == 1
