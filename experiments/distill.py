@@ -7,7 +7,8 @@ The teacher (the bundled dilated FCN, or ``--teacher``) segments the training sp
 8 headings; a :class:`~navstack.learning.models.StudentNet` learns that maximum from the
 unrotated map (``navstack.learning.distill``), is calibrated on the validation split's maps
 like the teacher, and is compared with it on the test split as the learned layer of
-``configs/learned.yaml`` uses them: AP of the layer's score, recall of the hidden cells at the
+``configs/learned_paper_network.yaml`` uses them (both networks under the same settings, the
+paper network's): AP of the layer's score, recall of the hidden cells at the
 lethal threshold, and the time to segment a 100 x 100 map (the teacher fp32 at 8 headings, the
 student fp32 in one pass, medians measured in the same run). The checkpoint goes to ``--out``
 (default ``navstack/data/models/student_96``) with its config, log and comparison.
@@ -168,7 +169,8 @@ def main(argv: list[str] | None = None) -> int:
             out, teacher, teacher_dir, res, worlds, params, want, work, smoke=args.smoke
         )
 
-    config = load_config(common.ROOT / "configs" / "learned.yaml")
+    # both networks under the same layer settings: the paper network's (threshold 0.5)
+    config = load_config(common.ROOT / "configs" / "learned_paper_network.yaml")
     cases = [world_case(generate_world(c, s)) for c, s in split_worlds("test")[:test_limit]]
     rows = {}
     for name, model_dir in (("teacher", teacher_dir), ("student", out)):
@@ -206,8 +208,8 @@ def main(argv: list[str] | None = None) -> int:
         f"Distilled on the 8-heading segmentations of {len(worlds)} training-split maps "
         f"({params.steps} steps of {params.batch_size} crops, {train_s:.0f} s), calibrated on "
         f"the validation maps; scored on {len(cases)} test-split maps as the learned layer of "
-        "configs/learned.yaml (calibrated, fused with the map, lethal above 0.5). Time: a "
-        "100 x 100 crop of a test map, fp32, median of 7.",
+        "configs/learned_paper_network.yaml (calibrated, fused with the map, lethal above 0.5). "
+        "Time: a 100 x 100 crop of a test map, fp32, median of 7.",
         "",
         "| network | layer AP | network AP | hidden recall at 0.5 | ECE | floor forbidden | "
         "100 x 100 [s] |",

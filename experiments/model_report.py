@@ -6,7 +6,8 @@
 Runs ``navstack evaluate``'s measures (sims.evaluation) on the validation, test and
 new-environment splits and on every outside-check folder given (``truth.yaml``,
 ``hidden.yaml`` and the map: ``map.yaml`` when the folder has one, else ``--outside-map``),
-with the model as the learned layer of ``--config`` (default configs/learned.yaml). Writes
+with the model as the learned layer of ``--config`` (default configs/learned_paper_network.yaml,
+the paper network's settings). Writes
 experiments/results/model_report.{json,md} and a reliability diagram of the learned layer's
 score on the test split (reliability.png).
 """
@@ -58,7 +59,7 @@ def _seen_recall(result: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--model", default=str(PAPER_MODEL))
-    ap.add_argument("--config", default=str(ROOT / "configs" / "learned.yaml"))
+    ap.add_argument("--config", default=str(ROOT / "configs" / "learned_paper_network.yaml"))
     ap.add_argument("--splits", nargs="+", default=["val", "test", "new"])
     ap.add_argument("--outside", nargs="*", default=[], help="outside-check output folders")
     ap.add_argument("--outside-map", nargs="*", default=[], help="their maps, same order")

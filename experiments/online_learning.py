@@ -129,7 +129,8 @@ def main() -> None:
     ap.add_argument("--world", default="fig1_office", help="fig1_office or category:seed")
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--model", default=str(PAPER_MODEL))
-    ap.add_argument("--config", default=str(ROOT / "configs" / "learned.yaml"))
+    # the paper network's layer settings (threshold 0.5): online learning fine-tunes it
+    ap.add_argument("--config", default=str(ROOT / "configs" / "learned_paper_network.yaml"))
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--out", default=str(ROOT / "experiments" / "results" / "online_learning"))
     ap.add_argument("--weak", action="store_true", help="start from a network without tables")

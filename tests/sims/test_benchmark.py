@@ -232,13 +232,17 @@ def test_a_worlds_pairs_depend_on_the_seed_and_that_world_alone() -> None:
     assert ((p.start[0] - p.goal[0]) ** 2 + (p.start[1] - p.goal[1]) ** 2) ** 0.5 >= 3.0
 
 
-def test_learned_online_is_the_learned_config_learning_synchronously() -> None:
+def test_learned_online_is_the_paper_networks_stack_learning_synchronously() -> None:
+    from navstack.layers.learned import model_folder
+    from navstack.learning import PAPER_MODEL
+
     learned = bm.BUILTIN_CONFIGS["learned"].load()
     online = bm.BUILTIN_CONFIGS["learned_online"].load()
     (a,) = [p for p in learned.costmap.plugins if p.type == "learned"]
     (b,) = [p for p in online.costmap.plugins if p.type == "learned"]
     assert (a.params.online, b.params.online, b.params.online_mode) == (False, True, "sync")
-    assert b.params.threshold == a.params.threshold and b.params.model == a.params.model
+    assert model_folder(b.params).resolve() == PAPER_MODEL.resolve()
+    assert b.params.graded_cost == a.params.graded_cost and b.params.threshold == 0.5
     assert online.controller == learned.controller
     assert bm.BUILTIN_CONFIGS["oracle"].map == "oracle"
     with pytest.raises(ScenarioError, match="no learned layer"):
