@@ -241,9 +241,7 @@ class LearnedLayer(CostLayer):
             elif self.params.model:  # refused when the config is read, not at the first bump
                 from navstack.learning.checkpoint import read_checkpoint
 
-                cfg, _ = read_checkpoint(self.params.model)
-                if cfg.model_type == "student":
-                    self._check_online(cfg, self.params.model)
+                self._check_online(read_checkpoint(self.params.model)[0], self.params.model)
         self._model = model
         self._model_resolution = 0.05
         self._calibration: Calibration | None = None

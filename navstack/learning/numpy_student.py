@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 
 from navstack.errors import CheckpointError
-from navstack.grid import UNKNOWN, OccupancyGrid
+from navstack.grid import OccupancyGrid
 from navstack.learning.checkpoint import ModelConfig, check_weights_file, read_checkpoint
-from navstack.learning.patches import lattice_canvas, padded_map
+from navstack.learning.patches import lattice_canvas, padded_map, unknown_cells
 from navstack.learning.resample import resample_back, resample_trinary
 from navstack.limits import MAX_WEIGHTS_BYTES
 
@@ -396,7 +396,7 @@ def segment_trinary(net: NumpyStudent, trinary: np.ndarray) -> np.ndarray:
         raise ValueError(f"trinary map must be 2-D [rows, cols], got shape {t.shape}")
     from navstack.costmap import CellWindow
 
-    unknown = np.isnan(t) | (t == np.float32(UNKNOWN))
+    unknown = unknown_cells(t)
     out = np.full(t.shape, np.nan, dtype=np.float32)
     rows, cols = np.nonzero((~unknown).any(axis=1))[0], np.nonzero((~unknown).any(axis=0))[0]
     if len(rows) == 0:
@@ -420,7 +420,7 @@ def segment_map(
         trinary, grid.info, model_resolution, source=grid.meta.get("yaml")
     )
     probs = resample_back(segment_trinary(net, work), work_info, grid.info)
-    probs[np.isnan(trinary) | (trinary == np.float32(UNKNOWN))] = np.nan
+    probs[unknown_cells(trinary)] = np.nan
     return probs.astype(np.float32, copy=False)
 
 

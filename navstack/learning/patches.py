@@ -32,6 +32,11 @@ if TYPE_CHECKING:
 CHUNK_CELLS = 2_000_000
 
 
+def unknown_cells(trinary: np.ndarray) -> np.ndarray:
+    """Boolean mask of the cells a trinary map does not know (NaN or UNKNOWN)."""
+    return np.isnan(trinary) | (trinary == np.float32(UNKNOWN))
+
+
 def padded_map(trinary: np.ndarray) -> np.ndarray:
     """(rows + 2, cols + 2) float32 copy of a trinary map in a one-cell UNKNOWN frame; NaN
     cells read UNKNOWN. Clipping any cell index into it reads UNKNOWN for points off the map."""

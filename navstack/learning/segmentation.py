@@ -42,10 +42,10 @@ import torch
 
 from navstack.costmap import CellWindow
 from navstack.errors import ConfigError
-from navstack.grid import UNKNOWN, GridInfo, OccupancyGrid
+from navstack.grid import GridInfo, OccupancyGrid
 from navstack.learning.models import CollisionNet
 from navstack.learning.patches import lattice_canvas as _canvas
-from navstack.learning.patches import padded_map
+from navstack.learning.patches import padded_map, unknown_cells
 from navstack.learning.resample import resample_back, resample_trinary
 from navstack.limits import MAX_ORIENTATIONS
 
@@ -351,7 +351,7 @@ def segment_orientations(
     padded = padded_map(t)
     n = model.input_size
     canvases = [_canvas(padded, n, float(phi), win) for phi in orientation_angles(orientations)]
-    known = ~_unknown(t[win.slices]) if known_only else None
+    known = ~unknown_cells(t[win.slices]) if known_only else None
     if known is not None and not known.any():
         return np.full((k, *win.shape), np.nan, dtype=np.float32)
     probs = _run_canvases(
@@ -399,7 +399,7 @@ def segment_changed(
         raise ValueError(f"planes of shape {planes.shape} do not match the map {t.shape}")
     n = model.input_size
     grown = changed.grow(influence_radius(n, k), t.shape)
-    known = ~_unknown(t[grown.slices])
+    known = ~unknown_cells(t[grown.slices])
     view = planes[(slice(None), *grown.slices)]  # a view: written in place
     view[:, ~known] = np.nan
     if getattr(model, "orientation_free", False) or int(getattr(model, "output_stride", 1)) != 1:
@@ -436,10 +436,6 @@ def segment_changed(
     for plane, p, cv, hit in zip(view, probs, canvases, masks, strict=True):
         plane[hit] = p[cv.out_u[hit], cv.out_v[hit]]
     return grown
-
-
-def _unknown(trinary: np.ndarray) -> np.ndarray:
-    return np.isnan(trinary) | (trinary == np.float32(UNKNOWN))
 
 
 def segment(
@@ -532,7 +528,7 @@ def segment_map(
         known_only=same_grid,
     ).max(axis=0)
     probs = resample_back(raw, work_info, grid.info)
-    probs[_unknown(trinary)] = np.nan
+    probs[unknown_cells(trinary)] = np.nan
     meta = {
         "source": "segmentation",
         "model_type": getattr(model, "model_type", type(model).__name__),
