@@ -36,7 +36,7 @@ import navstack.navigator as navigator_mod  # noqa: E402
 from navstack.config import StackConfig, load_config  # noqa: E402
 from navstack.costmap import LayeredCostmap  # noqa: E402
 from navstack.navigator import Navigator  # noqa: E402
-from navstack.planning.dijkstra import DijkstraPlanner  # noqa: E402
+from navstack.planning.dijkstra import GridPlanner  # noqa: E402
 from navstack.planning.dwa import DwaController  # noqa: E402
 from navstack.planning.smoother import VelocitySmoother  # noqa: E402
 from sims.demo import drive_scenario  # noqa: E402
@@ -88,7 +88,7 @@ _HOOKS = (
     (Laser, "scan", "laser", False),
     (Navigator, "step", "navigator", False),
     (LayeredCostmap, "update", "costmap", False),
-    (DijkstraPlanner, "plan", "planner", False),
+    (GridPlanner, "plan", "planner", False),
     (navigator_mod, "path_blocked", "path_blocked", False),
     (DwaController, "compute", "controller", False),
     (VelocitySmoother, "smooth", "smoother", False),

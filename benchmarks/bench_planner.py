@@ -1,13 +1,15 @@
 """Global planner speed on real maps between far free corners, against a C++ A*.
 
-On the 384 x 384 aws_bookstore map, prints the median wall time of ``DijkstraPlanner.plan``
-(raw and smoothed) and, measured in the same run on the same grid, of baselines: a plain
+On the 384 x 384 aws_bookstore map, prints the median wall time of the stack's planner,
+``AStarPlanner.plan`` (raw and smoothed), of ``DijkstraPlanner.plan`` (raw; the same answers
+by scipy's search over the whole grid) and, measured in the same run on the same grid, of
+baselines: a plain
 ``scipy.sparse.csgraph.dijkstra`` whose graph is built from scratch with ``coo_matrix`` on
 every call, the same csgraph search in A* form (octile potential, growing limit), and one run
 of a pure-Python heapq A*. All find the same optimal cost, which the script checks. Target:
 <= 100 ms per plan on one core.
 
-On aws_bookstore and the 1235 x 1200 uos_rilo map, it also times the raw plan against
+On aws_bookstore and the 1235 x 1200 uos_rilo map, it also times the raw A* plan against
 ``pyastar2d`` (a C++ A*; benchmark-only, ``pip install -e '.[bench]'``), interleaved call by
 call, fed navstack's per-cell multiplier ``1 + m * cost / 252`` (inf on obstacles) from the
 same uint8 costs, the conversion included in its time. pyastar2d prices a diagonal step like a
@@ -43,6 +45,7 @@ from scipy import ndimage, sparse  # noqa: E402
 from scipy.sparse import csgraph  # noqa: E402
 
 from navstack.grid import GridInfo  # noqa: E402
+from navstack.planning.astar import AStarPlanner  # noqa: E402
 from navstack.planning.dijkstra import DijkstraPlanner, PlannerParams  # noqa: E402
 
 if TYPE_CHECKING:
@@ -239,11 +242,14 @@ def measure_pair(
 ) -> PairResult:
     """Time the planner and the baselines on one pair after checking they find the same cost;
     ``extra_baselines`` adds the csgraph A* and one pure-Python A* run."""
-    raw = DijkstraPlanner(params=PlannerParams(smooth_path=False))
-    smooth = DijkstraPlanner()
+    raw = AStarPlanner(params=PlannerParams(smooth_path=False))
+    smooth = AStarPlanner()
+    dijkstra = DijkstraPlanner(params=PlannerParams(smooth_path=False))
     sxy, gxy = info.cell_to_world(np.array([s, g]))
-    raw.plan((costs, info), sxy, gxy)  # warm the topology cache
+    raw.plan((costs, info), sxy, gxy)  # compile (or load) the kernel
+    dijkstra.plan((costs, info), sxy, gxy)  # warm the topology cache
     res = smooth.plan((costs, info), sxy, gxy)
+    assert dijkstra.plan((costs, info), sxy, gxy).cost == res.cost or not res.ok
     ref = baseline_dijkstra(costs, s, g)
     ms: dict[str, float] = {}
     if res.ok:
@@ -251,16 +257,22 @@ def measure_pair(
         assert math.isclose(csgraph_astar(costs, s, g), ref, rel_tol=1e-6)
         length = float(np.hypot(*np.diff(res.path, axis=0).T).sum())
         summary = f"{s} -> {g}: path {length:.2f} m, cost {res.cost:.2f}, expanded {res.expanded}"
-        ms["DijkstraPlanner.plan (raw)"] = median_ms(
+        ms["AStarPlanner.plan (raw)"] = median_ms(
             lambda: raw.plan((costs, info), sxy, gxy), repeats
         )
-        ms["DijkstraPlanner.plan (smoothed)"] = median_ms(
+        ms["AStarPlanner.plan (smoothed)"] = median_ms(
             lambda: smooth.plan((costs, info), sxy, gxy), repeats
+        )
+        ms["DijkstraPlanner.plan (raw)"] = median_ms(
+            lambda: dijkstra.plan((costs, info), sxy, gxy), repeats
         )
     else:
         assert res.reason == "no_path" and math.isinf(ref), (res.reason, ref)
         summary = f"{s} -> {g}: unreachable goal, reason {res.reason!r}"
-        ms["DijkstraPlanner.plan"] = median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats)
+        ms["AStarPlanner.plan"] = median_ms(lambda: raw.plan((costs, info), sxy, gxy), repeats)
+        ms["DijkstraPlanner.plan"] = median_ms(
+            lambda: dijkstra.plan((costs, info), sxy, gxy), repeats
+        )
     ms[BASELINE] = median_ms(lambda: baseline_dijkstra(costs, s, g), repeats)
     if extra_baselines:
         if res.ok:
@@ -334,7 +346,7 @@ def compare_pyastar(
 ) -> AstarComparison:
     """Time navstack's raw plan and pyastar2d (from the same uint8 costs, weight conversion
     included) call by call in turn; price every path with navstack's cell weights."""
-    raw = DijkstraPlanner(params=PlannerParams(smooth_path=False))
+    raw = AStarPlanner(params=PlannerParams(smooth_path=False))
     sxy, gxy = info.cell_to_world(np.array([s, g]))
     weights = raw.cell_weights(costs)
 
@@ -424,7 +436,7 @@ def suite(*, repeats: int, quick: bool) -> list[Row]:
             rows.append(
                 Row(
                     benchmark="planner",
-                    measure=f"{name.replace('DijkstraPlanner.', '')}, {MAP.parent.name} {where}",
+                    measure=f"{name.replace('.plan', '')}, {MAP.parent.name} {where}",
                     value=ms,
                     unit="ms",
                     baseline="csgraph coo+dijkstra",

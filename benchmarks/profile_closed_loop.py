@@ -7,7 +7,7 @@ wall time. Times are exclusive: a component's nested calls of another component 
 inside a behaviour-tree tick, the learned layer inside a costmap update) count only for the
 inner one. Components: physics (``Simulator.step``), laser (``Laser.scan``), costmap update
 (``LayeredCostmap.update`` and the layers' hooks, but the learned layer), learned layer (every
-``LearnedLayer`` hook), planner (``DijkstraPlanner.plan`` and the path-blocked check), DWA
+``LearnedLayer`` hook), planner (``GridPlanner.plan`` and the path-blocked check), DWA
 controller, velocity smoother, behaviour tree (the tick, less the calls above), navigator (the
 rest of ``Navigator.step``), other (the simulation loop, records, setup).
 
@@ -39,7 +39,7 @@ from navstack.config import load_config  # noqa: E402
 from navstack.costmap import Layer, LayeredCostmap  # noqa: E402
 from navstack.layers.learned import LearnedLayer  # noqa: E402
 from navstack.navigator import Navigator  # noqa: E402
-from navstack.planning.dijkstra import DijkstraPlanner  # noqa: E402
+from navstack.planning.dijkstra import GridPlanner  # noqa: E402
 from navstack.planning.dwa import DwaController  # noqa: E402
 from navstack.planning.smoother import VelocitySmoother  # noqa: E402
 from sims.laser import Laser  # noqa: E402
@@ -120,7 +120,7 @@ def instrumented() -> Iterator[None]:
         (Laser, "scan", "laser"),
         (Navigator, "step", "navigator"),
         (LayeredCostmap, "update", "costmap update"),
-        (DijkstraPlanner, "plan", "planner"),
+        (GridPlanner, "plan", "planner"),
         (navigator_mod, "path_blocked", "planner"),
         (DwaController, "compute", "DWA controller"),
         (VelocitySmoother, "smooth", "velocity smoother"),

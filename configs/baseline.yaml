@@ -21,7 +21,7 @@ costmap:
       inflate_unknown: false
       inflate_around_unknown: false
 
-planner:                     # navstack.planning.dijkstra.PlannerParams (8-connected Dijkstra)
+planner:                     # navstack.planning.dijkstra.PlannerParams (optimal 8-connected A*)
   tolerance: 0.25            # goal tolerance
   allow_unknown: true
 

@@ -25,7 +25,8 @@ from navstack.geometry import Pose
 from navstack.grid import OccupancyGrid, sample_grid_xy
 from navstack.memory import LayerMemory, Memory
 from navstack.observations import Bump, Command, LaserObservation, Observation
-from navstack.planning.dijkstra import DijkstraPlanner, PlanResult
+from navstack.planning.astar import make_planner
+from navstack.planning.dijkstra import PlanResult
 from navstack.planning.dwa import DwaController, DwaResult
 from navstack.planning.paths import path_blocked
 from navstack.planning.smoother import VelocitySmoother
@@ -64,7 +65,7 @@ class Navigator:
         self.config = config
         self.params: BehaviorParams = config.behavior
         self.costmap = build_costmap(config, occupancy)
-        self.planner = DijkstraPlanner(params=config.planner)
+        self.planner = make_planner(config.planner)
         self.controller = DwaController(
             params=config.controller, robot_radius=config.costmap.padded_radius
         )

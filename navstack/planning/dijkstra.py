@@ -1,17 +1,17 @@
-"""Global planner: Dijkstra's optimal 8-connected grid search over costmap_2d costs.
+"""Global planner: optimal 8-connected grid search over costmap_2d costs.
 
 The search minimises, over 8-connected cell paths, the Smac 2D travel cost: each step costs its
 length times ``1 + cost_travel_multiplier * cost / 252`` of the cell it enters. LETHAL (254) and
 INSCRIBED (253) cells are obstacles; NO_INFORMATION (255) cells are traversable at their raw
 cost (255 / 252, as Smac 2D does) when ``allow_unknown`` is set, obstacles otherwise.
 
-Why Dijkstra rather than A*: a heapq loop in Python expands ~1 us per edge, far too slow
-for a 384 x 384 map at 1 Hz, so the grid becomes a sparse graph whose topology is cached per
-grid shape and whose weights are one numpy gather per plan; ``scipy.sparse.csgraph.dijkstra``
-then settles it in C. The A* form of the same search (octile potential, Dijkstra on reduced
-costs with a growing limit) was measured too and is slower here: computing the potential costs
-as much as the search saves (see ``benchmarks/bench_planner.py``). The result is the optimal
-8-connected path either way.
+:class:`GridPlanner` holds what every search shares (request checks, the escape from inscribed
+space, goal tolerance, smoothing); the stack plans with ``AStarPlanner``
+(:mod:`navstack.planning.astar`, compiled A*), and :class:`DijkstraPlanner` here is the same
+search by ``scipy.sparse.csgraph.dijkstra`` over the whole grid: the grid becomes a sparse
+graph whose topology is cached per grid shape and whose weights are one numpy gather per
+plan. Both return an optimal path (ties between equal-cost paths may fall differently);
+``PlannerParams.algorithm`` picks one (``navstack.planning.astar.make_planner``).
 
 The raw cell path is then smoothed (:func:`navstack.planning.paths.smooth_path`):
 line-of-sight shortcuts that never cross an obstacle cell and never raise the travel cost,
@@ -22,6 +22,7 @@ obstacle.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,6 +40,7 @@ from navstack.costmap import (
 )
 from navstack.errors import FieldError
 from navstack.geometry import disc_cells
+from navstack.grid import GridInfo
 from navstack.limits import check_finite_fields
 from navstack.planning.paths import smooth_path
 
@@ -47,10 +49,17 @@ _OFFSETS = np.array(
 )
 _STEP_LENGTHS = np.hypot(_OFFSETS[:, 0], _OFFSETS[:, 1])
 
+#: Values of ``PlannerParams.algorithm``.
+ALGORITHMS = ("astar", "dijkstra")
+
 
 @dataclass(frozen=True)
 class PlannerParams:
     """Global planner parameters (Nav2 Smac 2D names where one exists)."""
+
+    #: The search: 'astar' (octile heuristic, early exit; compiled with numba) or 'dijkstra'
+    #: (scipy's, over the whole grid). Both return an optimal path under the same costs.
+    algorithm: str = "astar"
 
     #: Goal tolerance (m): an occupied or unreachable goal is replaced by the nearest reachable
     #: cell within this radius.
@@ -80,6 +89,10 @@ class PlannerParams:
 
     def __post_init__(self) -> None:
         check_finite_fields(self)
+        if self.algorithm not in ALGORITHMS:
+            raise FieldError(
+                "algorithm", f"must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}"
+            )
         checks = [
             ("tolerance", self.tolerance >= 0, ">= 0"),
             ("cost_travel_multiplier", self.cost_travel_multiplier >= 0, ">= 0"),
@@ -162,11 +175,41 @@ def _topology(rows: int, cols: int) -> _Topology:
     return topo
 
 
-class DijkstraPlanner:
-    """Optimal 8-connected cost-aware grid planner with goal tolerance and path smoothing."""
+@dataclass(frozen=True)
+class _Query:
+    """One validated plan request: world start/goal, their cells, and the cells the search may
+    cross though blocked (``escape``: inscribed space around the start, and the start itself)."""
+
+    costs: np.ndarray
+    info: GridInfo
+    start: np.ndarray
+    goal: np.ndarray
+    s_rc: np.ndarray
+    g_rc: np.ndarray
+    escape: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Found:
+    """A search's answer: the optimal cell chain start -> chosen goal, its cumulative cost
+    (cells) at each cell, and the number of cells the search settled."""
+
+    cells: np.ndarray
+    cumulative: np.ndarray
+    expanded: int
+
+
+class GridPlanner:
+    """Optimal 8-connected cost-aware grid planner with goal tolerance and path smoothing; the
+    search itself is a subclass's (:class:`DijkstraPlanner`, ``AStarPlanner``)."""
 
     def __init__(self, *, params: PlannerParams | None = None) -> None:
         self.params = params if params is not None else PlannerParams()
+
+    @property
+    def escape_weight(self) -> float:
+        """Travel weight of the inscribed cells a robot may cross to leave them."""
+        return 1.0 + self.params.cost_travel_multiplier * 253.0 / MAX_NON_OBSTACLE
 
     def cell_weights(self, costs: np.ndarray) -> np.ndarray:
         """(rows, cols) float64 per-cell travel weight ``1 + m * cost / 252``; inf = obstacle."""
@@ -176,6 +219,59 @@ class DijkstraPlanner:
         w = 1.0 + p.cost_travel_multiplier * c / MAX_NON_OBSTACLE
         w[blocked_mask(costs, allow_unknown=p.allow_unknown)] = np.inf
         return w
+
+    def query_weights(self, query: _Query) -> np.ndarray:
+        """:meth:`cell_weights` with the query's escape cells crossable."""
+        w = self.cell_weights(query.costs)
+        w[query.escape[:, 0], query.escape[:, 1]] = self.escape_weight
+        return w
+
+    def _query(self, costmap: Any, start_xy: Any, goal_xy: Any) -> _Query | PlanResult:
+        p = self.params
+        costs, info = as_costs(costmap)
+        start = np.asarray(start_xy, dtype=np.float64).reshape(2)
+        goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
+        s_rc, g_rc = info.world_to_cell(np.stack([start, goal]))
+        if not (info.in_bounds(s_rc) and info.in_bounds(g_rc)):
+            return PlanResult(ok=False, reason="out_of_bounds")
+        s_cost = costs[s_rc[0], s_rc[1]]
+        if s_cost == LETHAL_OBSTACLE or (not p.allow_unknown and s_cost == NO_INFORMATION):
+            return PlanResult(ok=False, reason="start_occupied")
+        # Let the robot leave inscribed space it already sits in (never lethal cells).
+        escape = [s_rc[None, :]]
+        if p.start_escape_radius > 0:
+            esc = disc_cells(info, info.cell_to_world(s_rc), p.start_escape_radius)
+            escape.append(esc[costs[esc[:, 0], esc[:, 1]] == INSCRIBED_INFLATED_OBSTACLE])
+        escape_cells = np.concatenate(escape).astype(np.int64)
+        if s_cost != INSCRIBED_INFLATED_OBSTACLE:
+            escape_cells = escape_cells[1:]
+        return _Query(
+            costs=costs,
+            info=info,
+            start=start,
+            goal=goal,
+            s_rc=s_rc,
+            g_rc=g_rc,
+            escape=escape_cells,
+        )
+
+    def goal_candidates(
+        self, query: _Query, traversable: Callable[[np.ndarray], np.ndarray]
+    ) -> np.ndarray:
+        """(K, 2) cells within the goal tolerance that ``traversable`` (cells -> bool) passes,
+        nearest the goal cell first."""
+        info = query.info
+        cand = disc_cells(info, info.cell_to_world(query.g_rc), self.params.tolerance)
+        cand = cand[traversable(cand)]
+        return cand[np.argsort(np.hypot(*(cand - query.g_rc).T), kind="stable")]
+
+    def _search(self, query: _Query) -> _Found | str:
+        """The optimal chain to the nearest reachable goal candidate (ties: the cheapest), or
+        the failure reason ('goal_occupied', 'no_path')."""
+        raise NotImplementedError
+
+    def _smoothing_weights(self, query: _Query) -> np.ndarray:
+        return self.query_weights(query)
 
     def plan(
         self,
@@ -188,70 +284,27 @@ class DijkstraPlanner:
         """Plan from world ``start_xy`` to ``goal_xy`` on a costmap (``.costs``/``.info`` or
         ``(costs, info)``); failures come back as ``PlanResult(ok=False, reason=...)``."""
         p = self.params
-        costs, info = as_costs(costmap)
-        rows, cols = info.shape
-        start = np.asarray(start_xy, dtype=np.float64).reshape(2)
-        goal = np.asarray(goal_xy, dtype=np.float64).reshape(2)
-        s_rc, g_rc = info.world_to_cell(np.stack([start, goal]))
-        if not (info.in_bounds(s_rc) and info.in_bounds(g_rc)):
-            return PlanResult(ok=False, reason="out_of_bounds")
-        if costs[s_rc[0], s_rc[1]] == LETHAL_OBSTACLE or (
-            not p.allow_unknown and costs[s_rc[0], s_rc[1]] == NO_INFORMATION
-        ):
-            return PlanResult(ok=False, reason="start_occupied")
-
-        w = self.cell_weights(costs)
-        # Let the robot leave inscribed space it already sits in (never lethal cells).
-        if p.start_escape_radius > 0:
-            esc = disc_cells(info, info.cell_to_world(s_rc), p.start_escape_radius)
-            esc = esc[costs[esc[:, 0], esc[:, 1]] == INSCRIBED_INFLATED_OBSTACLE]
-            w[esc[:, 0], esc[:, 1]] = 1.0 + p.cost_travel_multiplier * 253.0 / 252.0
-        if not np.isfinite(w[s_rc[0], s_rc[1]]):
-            w[s_rc[0], s_rc[1]] = 1.0 + p.cost_travel_multiplier * 253.0 / 252.0
-
-        # Goal candidates: free cells within tolerance, nearest first.
-        cand = disc_cells(info, info.cell_to_world(g_rc), p.tolerance)
-        cand = cand[np.isfinite(w[cand[:, 0], cand[:, 1]])]
-        if len(cand) == 0:
-            return PlanResult(ok=False, reason="goal_occupied")
-
-        topo = _topology(rows, cols)
-        wflat = w.ravel()
-        data = topo.lengths * wflat[topo.indices]
-        graph = sparse.csr_matrix((data, topo.indices, topo.indptr), shape=(rows * cols,) * 2)
-        s_idx = int(s_rc[0] * cols + s_rc[1])
-        dist, pred = csgraph.dijkstra(graph, directed=True, indices=s_idx, return_predecessors=True)
-
-        cand_idx = cand[:, 0] * cols + cand[:, 1]
-        reach = np.isfinite(dist[cand_idx])
-        if not reach.any():
-            return PlanResult(ok=False, reason="no_path")
-        cand, cand_idx = cand[reach], cand_idx[reach]
-        order = np.lexsort((dist[cand_idx], np.hypot(*(cand - g_rc).T)))
-        best_rc, best_idx = cand[order[0]], int(cand_idx[order[0]])
-
-        chain = [best_idx]
-        while chain[-1] != s_idx:
-            chain.append(int(pred[chain[-1]]))
-        chain.reverse()
-        chain_arr = np.asarray(chain, dtype=np.int64)
-        cells = np.stack(np.divmod(chain_arr, cols), axis=-1)
-        raw = info.cell_to_world(cells)
-        exact_goal = bool(np.all(best_rc == g_rc))
-        used_goal = goal.copy() if exact_goal else raw[-1].copy()
+        query = self._query(costmap, start_xy, goal_xy)
+        if isinstance(query, PlanResult):
+            return query
+        found = self._search(query)
+        if isinstance(found, str):
+            return PlanResult(ok=False, reason=found)
+        info = query.info
+        raw = info.cell_to_world(found.cells)
+        exact_goal = bool(np.all(found.cells[-1] == query.g_rc))
+        used_goal = query.goal.copy() if exact_goal else raw[-1].copy()
         path = raw.copy()
-        path[0] = start
+        path[0] = query.start
         path[-1] = used_goal
         if len(path) == 1:
-            path = np.stack([start, used_goal])
+            path = np.stack([query.start, used_goal])
         if p.smooth_path:
             path = smooth_path(
                 path,
-                w,
+                self._smoothing_weights(query),
                 info,
-                cumulative_cost=np.concatenate([[0.0], dist[chain_arr[1:]]])
-                if len(chain_arr) == len(path)
-                else None,
+                cumulative_cost=found.cumulative if len(found.cells) == len(path) else None,
                 spacing=p.path_resolution or info.resolution,
                 w_data=p.smooth_w_data,
                 w_smooth=p.smooth_w_smooth,
@@ -262,14 +315,47 @@ class DijkstraPlanner:
         if p.use_final_approach_orientation and len(path) >= 2:
             d = path[-1] - path[-2]
             yaw = float(math.atan2(d[1], d[0]))
-        best_dist = float(dist[best_idx])
         return PlanResult(
             ok=True,
             path=path,
             reason="ok",
-            cost=best_dist * info.resolution,
-            expanded=int(np.count_nonzero(dist <= best_dist)),
+            cost=float(found.cumulative[-1]) * info.resolution,
+            expanded=found.expanded,
             goal_xy=used_goal,
             goal_yaw=yaw,
             raw_path=raw,
+        )
+
+
+class DijkstraPlanner(GridPlanner):
+    """:class:`GridPlanner` searching with ``scipy.sparse.csgraph.dijkstra`` from the start
+    over the whole grid (no heuristic, no early exit): the reference for ``AStarPlanner``."""
+
+    def _search(self, query: _Query) -> _Found | str:
+        rows, cols = query.info.shape
+        w = self.query_weights(query)
+        cand = self.goal_candidates(query, lambda c: np.isfinite(w[c[:, 0], c[:, 1]]))
+        if len(cand) == 0:
+            return "goal_occupied"
+        topo = _topology(rows, cols)
+        data = topo.lengths * w.ravel()[topo.indices]
+        graph = sparse.csr_matrix((data, topo.indices, topo.indptr), shape=(rows * cols,) * 2)
+        s_idx = int(query.s_rc[0] * cols + query.s_rc[1])
+        dist, pred = csgraph.dijkstra(graph, directed=True, indices=s_idx, return_predecessors=True)
+        cand_idx = cand[:, 0] * cols + cand[:, 1]
+        reach = np.isfinite(dist[cand_idx])
+        if not reach.any():
+            return "no_path"
+        cand, cand_idx = cand[reach], cand_idx[reach]
+        order = np.lexsort((dist[cand_idx], np.hypot(*(cand - query.g_rc).T)))
+        best_idx = int(cand_idx[order[0]])
+        chain = [best_idx]
+        while chain[-1] != s_idx:
+            chain.append(int(pred[chain[-1]]))
+        chain_arr = np.asarray(chain[::-1], dtype=np.int64)
+        best_dist = float(dist[best_idx])
+        return _Found(
+            cells=np.stack(np.divmod(chain_arr, cols), axis=-1),
+            cumulative=np.concatenate([[0.0], dist[chain_arr[1:]]]),
+            expanded=int(np.count_nonzero(dist <= best_dist)),
         )
