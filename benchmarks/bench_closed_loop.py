@@ -147,8 +147,13 @@ def suite(*, repeats: int, quick: bool) -> list[Row]:
     baseline, bumper and learned configs, pinned to one core, median of ``repeats`` runs
     after one warm-up run each. Baseline and bumper stand beside the physics-only replay of
     their commands; the learned config beside the baseline config measured in this run, and
-    its warm-up run, which segments the map, is reported as a row of its own."""
+    its warm-up run, which segments the map, is reported as a row of its own. The planner's
+    compiled kernel is loaded first (numba's import and disk cache, once per process), so no
+    config's first run pays for it."""
     from benchmarks.suite import Row, Target, one_core
+    from navstack.planning.astar import warm_up
+
+    warm_up()
 
     spec, _ = load_scenario(SCENARIO)
     world = generate_world("fig1_office", 0)

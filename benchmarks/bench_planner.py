@@ -249,7 +249,11 @@ def measure_pair(
     raw.plan((costs, info), sxy, gxy)  # compile (or load) the kernel
     dijkstra.plan((costs, info), sxy, gxy)  # warm the topology cache
     res = smooth.plan((costs, info), sxy, gxy)
-    assert dijkstra.plan((costs, info), sxy, gxy).cost == res.cost or not res.ok
+    ref_plan = dijkstra.plan((costs, info), sxy, gxy)
+    assert ref_plan.reason == res.reason, (ref_plan.reason, res.reason)
+    if res.ok:
+        assert math.isclose(ref_plan.cost, res.cost, rel_tol=1e-12), (ref_plan.cost, res.cost)
+        assert np.allclose(ref_plan.goal_xy, res.goal_xy), (ref_plan.goal_xy, res.goal_xy)
     ref = baseline_dijkstra(costs, s, g)
     ms: dict[str, float] = {}
     if res.ok:

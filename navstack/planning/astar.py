@@ -17,6 +17,7 @@ back to Dijkstra's search, with a warning.
 from __future__ import annotations
 
 import math
+import time
 import warnings
 
 import numpy as np
@@ -45,7 +46,8 @@ _SQRT2 = math.sqrt(2.0)
 
 def _astar_kernel(codes, lut, pcols, start, targets):  # pragma: no cover - compiled
     """A* on a padded flat code grid from ``start`` to the first of ``targets`` taken off the
-    queue; returns (found cell or -1, g, pred, state, settled count), state 2 = settled."""
+    queue (of equal-cost ones, the lowest index); returns (found cell or -1, g, pred, state,
+    settled count), state 2 = settled."""
     n = codes.shape[0]
     g = np.empty(n)
     pred = np.empty(n, dtype=np.int32)
@@ -72,7 +74,10 @@ def _astar_kernel(codes, lut, pcols, start, targets):  # pragma: no cover - comp
     off = np.array([-pcols - 1, -pcols, -pcols + 1, -1, 1, pcols - 1, pcols, pcols + 1])
     drow = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
     step = np.array([_SQRT2, 1.0, _SQRT2, 1.0, 1.0, _SQRT2, 1.0, _SQRT2])
+    bound = np.inf  # once a target is settled at cost G: keep going while f <= G
     while size > 0:
+        if heap[0] > bound:
+            break
         u = int(heap[1])
         size -= 1
         if size > 0:  # sift the last entry down from the root
@@ -102,13 +107,14 @@ def _astar_kernel(codes, lut, pcols, start, targets):  # pragma: no cover - comp
             continue
         state[u] = 2
         settled += 1
-        hit = False
         for t in range(nt):
             if u == targets[t]:
-                hit = True
-        if hit:
-            found = u
-            break
+                # Equal-cost targets: the first in row-major order, as Dijkstra's choice.
+                if found < 0:
+                    found = u
+                    bound = g[u] * (1.0 + 1e-12)
+                elif g[u] == g[found] and u < found:
+                    found = u
         gu = g[u]
         ur = u // pcols
         for d in range(8):
@@ -120,6 +126,8 @@ def _astar_kernel(codes, lut, pcols, start, targets):  # pragma: no cover - comp
             if wv == np.inf:
                 continue
             nd = gu + step[d] * wv
+            if nd == np.inf:  # overflowed: as unreachable as scipy makes it
+                continue
             if sv == 0 or nd < g[v]:
                 g[v] = nd
                 pred[v] = u
@@ -185,6 +193,21 @@ def kernels() -> tuple | None:
     return _KERNELS or None
 
 
+def warm_up() -> float:
+    """Compile (or load from numba's disk cache) the kernels with one tiny search, so a
+    process's first plan does not pay for it; returns the seconds it took."""
+    t0 = time.perf_counter()
+    compiled = kernels()
+    if compiled is not None:
+        search, chain = compiled
+        codes = np.full(9, BORDER_CODE, dtype=np.uint16)
+        codes[4] = 0
+        lut = AStarPlanner().weight_table()
+        _, _, pred, _, _ = search(codes, lut, 3, 4, np.array([4], dtype=np.int64))
+        chain(pred, 4)
+    return time.perf_counter() - t0
+
+
 class AStarPlanner(GridPlanner):
     """:class:`GridPlanner` searching with A* (octile heuristic, early exit); Dijkstra's
     answers in a fraction of the cells."""
@@ -195,7 +218,8 @@ class AStarPlanner(GridPlanner):
         c = np.arange(256, dtype=np.float64)
         c[NO_INFORMATION] = p.unknown_cost
         lut = np.empty(BORDER_CODE + 1)
-        lut[:256] = 1.0 + p.cost_travel_multiplier * c / MAX_NON_OBSTACLE
+        with np.errstate(over="ignore"):  # an absurd multiplier: inf weights, no path
+            lut[:256] = 1.0 + p.cost_travel_multiplier * c / MAX_NON_OBSTACLE
         lut[[INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE]] = np.inf
         if not p.allow_unknown:
             lut[NO_INFORMATION] = np.inf
@@ -207,7 +231,7 @@ class AStarPlanner(GridPlanner):
         compiled = kernels()
         rows, cols = query.info.shape
         pcols = cols + 2
-        if compiled is None or (rows + 2) * pcols >= 2**31:  # pragma: no cover
+        if compiled is None or (rows + 2) * pcols >= 2**31:  # int32 cells in the kernel
             if compiled is None:
                 warnings.warn(
                     "numba is not installed: planning with Dijkstra's search", stacklevel=3

@@ -243,8 +243,8 @@ class GridPlanner:
             esc = disc_cells(info, info.cell_to_world(s_rc), p.start_escape_radius)
             escape.append(esc[costs[esc[:, 0], esc[:, 1]] == INSCRIBED_INFLATED_OBSTACLE])
         escape_cells = np.concatenate(escape).astype(np.int64)
-        if s_cost != INSCRIBED_INFLATED_OBSTACLE:
-            escape_cells = escape_cells[1:]
+        if np.isfinite(self.cell_weights(np.array([[s_cost]], dtype=costs.dtype))[0, 0]):
+            escape_cells = escape_cells[1:]  # the start is crossable as it is
         return _Query(
             costs=costs,
             info=info,

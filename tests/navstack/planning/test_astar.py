@@ -11,7 +11,7 @@ from scipy import ndimage
 from navstack.config import config_from_dict
 from navstack.errors import ConfigError
 from navstack.grid import GridInfo
-from navstack.planning.astar import AStarPlanner, kernels, make_planner
+from navstack.planning.astar import AStarPlanner, kernels, make_planner, warm_up
 from navstack.planning.dijkstra import DijkstraPlanner, PlannerParams
 
 RES = 0.05
@@ -117,16 +117,57 @@ def test_an_unknown_algorithm_is_a_config_error_naming_the_key() -> None:
         config_from_dict({"planner": {"algorithm": "a_star"}}, source="stack.yaml")
 
 
-def test_kernels_are_compiled_and_cached_once() -> None:
+def test_kernels_are_built_once_and_warm_up_runs_them() -> None:
     first = kernels()
     assert first is not None and kernels() is first
+    assert warm_up() >= 0.0
+    assert first[0].signatures  # compiled for the planner's argument types
 
 
-def test_costs_near_the_float_limit_stay_finite_and_exact() -> None:
-    info = GridInfo(resolution=RES, width=30, height=30)
-    costs = np.full(info.shape, 252, np.uint8)
-    params = PlannerParams(cost_travel_multiplier=1e6, smooth_path=False)
-    s, g = info.cell_to_world(np.array([[1, 1], [28, 28]]))
+def test_equal_cost_goal_candidates_resolve_as_dijkstras_do() -> None:
+    # The goal cell is lethal; two of its neighbours are equally near and equally cheap from
+    # a start on its diagonal: both planners take the first in row-major order.
+    info = GridInfo(resolution=RES, width=4, height=4)
+    costs = np.zeros((4, 4), np.uint8)
+    costs[3, 3] = 254
+    s, g = info.cell_to_world(np.array([[1, 1], [3, 3]]))
+    params = PlannerParams(tolerance=0.08, smooth_path=False)
     a = AStarPlanner(params=params).plan((costs, info), s, g)
-    assert a.ok and math.isfinite(a.cost)
-    assert a.cost == pytest.approx(27 * math.sqrt(2) * (1 + 1e6) * RES, rel=1e-12)
+    d = DijkstraPlanner(params=params).plan((costs, info), s, g)
+    assert a.cost == d.cost
+    np.testing.assert_array_equal(info.world_to_cell(a.goal_xy), [2, 3])
+    np.testing.assert_allclose(a.goal_xy, d.goal_xy)
+
+
+@pytest.mark.parametrize("tolerance", [0.0, 2.0])
+def test_a_cost_that_overflows_to_infinity_is_unreachable_as_for_dijkstra(
+    tolerance: float,
+) -> None:
+    info = GridInfo(resolution=RES, width=300, height=1)
+    costs = np.full((1, 300), 17, np.uint8)
+    params = PlannerParams(cost_travel_multiplier=1e307, tolerance=tolerance, smooth_path=False)
+    s, g = info.cell_to_world(np.array([[0, 0], [0, 299]]))
+    a = AStarPlanner(params=params).plan((costs, info), s, g)
+    d = DijkstraPlanner(params=params).plan((costs, info), s, g)
+    assert a.reason == d.reason
+    if tolerance == 0.0:
+        assert a.reason == "no_path"
+    else:
+        assert a.ok and math.isfinite(a.cost) and a.cost == pytest.approx(d.cost, rel=1e-12)
+        np.testing.assert_allclose(a.goal_xy, d.goal_xy)
+
+
+def test_without_numba_the_planner_warns_and_gives_dijkstras_answer(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import navstack.planning.astar as astar
+
+    info = GridInfo(resolution=RES, width=40, height=30)
+    costs = random_costs(np.random.default_rng(5), 30, 40)
+    costs[2, 2] = costs[27, 37] = 0
+    s, g = info.cell_to_world(np.array([[2, 2], [27, 37]]))
+    want = DijkstraPlanner().plan((costs, info), s, g)
+    monkeypatch.setattr(astar, "kernels", lambda: None)
+    with pytest.warns(UserWarning, match="numba"):
+        got = AStarPlanner().plan((costs, info), s, g)
+    assert got.reason == want.reason and got.cost == want.cost
