@@ -121,6 +121,7 @@ class Navigator:
         self.goal = goal
         self.state = NavigationState(status="running")
         self.path = np.zeros((0, 2))
+        self.last_plan = None
         self._pending.clear()
         self._replan = True
         self._last_plan_time = -math.inf
@@ -291,10 +292,18 @@ class Navigator:
         self.controller.reset()
 
     def goal_reached(self) -> bool:
+        """Within ``xy_goal_tolerance`` of the goal, or of the pose the planner put in its
+        place (the nearest reachable cell within ``planner.tolerance`` of a blocked goal), as
+        Nav2's goal checker checks the end of the path it follows."""
         if self.goal is None:
             return False
-        d = math.hypot(self.goal[0] - self.pose[0], self.goal[1] - self.pose[1])
-        return d <= self.config.controller.xy_goal_tolerance
+        tol = self.config.controller.xy_goal_tolerance
+        if math.hypot(self.goal[0] - self.pose[0], self.goal[1] - self.pose[1]) <= tol:
+            return True
+        plan = self.last_plan
+        if plan is None or not plan.ok or plan.goal_xy is None:
+            return False
+        return math.hypot(plan.goal_xy[0] - self.pose[0], plan.goal_xy[1] - self.pose[1]) <= tol
 
     def succeed(self) -> None:
         self.state.status = "succeeded"

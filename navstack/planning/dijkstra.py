@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from navstack.costmap import (
@@ -70,8 +70,9 @@ class PlannerParams:
     allow_unknown: bool = True
     #: Cost used for NO_INFORMATION cells in the travel cost (Smac 2D uses the raw 255).
     unknown_cost: float = 255.0
-    #: Inscribed cells within this radius (m) of the start may be crossed, so a robot that
-    #: ended up close to an obstacle (after a bump, say) can still leave. Lethal never.
+    #: A robot standing in inscribed space (after a bump, say) may cross the inscribed cells
+    #: joined to its own within this radius (m) to leave it; lethal cells never, and none when
+    #: it stands outside inscribed space (the controller would not follow such a path).
     start_escape_radius: float = 0.3
     #: Give the returned goal yaw as the approach direction of the last path segment.
     use_final_approach_orientation: bool = False
@@ -175,10 +176,21 @@ def _topology(rows: int, cols: int) -> _Topology:
     return topo
 
 
+def _joined(cells: np.ndarray) -> np.ndarray:
+    """The cells of ``cells`` (first = the seed) 8-connected to the first one through them."""
+    lo = cells.min(axis=0)
+    shape = cells.max(axis=0) - lo + 1
+    mask = np.zeros(shape, dtype=bool)
+    mask[cells[:, 0] - lo[0], cells[:, 1] - lo[1]] = True
+    labels, _ = ndimage.label(mask, structure=np.ones((3, 3)))
+    seed = labels[cells[0, 0] - lo[0], cells[0, 1] - lo[1]]
+    return np.argwhere(labels == seed) + lo
+
+
 @dataclass(frozen=True)
 class _Query:
     """One validated plan request: world start/goal, their cells, and the cells the search may
-    cross though blocked (``escape``: inscribed space around the start, and the start itself)."""
+    cross though blocked (``escape``: the start's inscribed cell and those joined to it)."""
 
     costs: np.ndarray
     info: GridInfo
@@ -237,14 +249,16 @@ class GridPlanner:
         s_cost = costs[s_rc[0], s_rc[1]]
         if s_cost == LETHAL_OBSTACLE or (not p.allow_unknown and s_cost == NO_INFORMATION):
             return PlanResult(ok=False, reason="start_occupied")
-        # Let the robot leave inscribed space it already sits in (never lethal cells).
-        escape = [s_rc[None, :]]
-        if p.start_escape_radius > 0:
-            esc = disc_cells(info, info.cell_to_world(s_rc), p.start_escape_radius)
-            escape.append(esc[costs[esc[:, 0], esc[:, 1]] == INSCRIBED_INFLATED_OBSTACLE])
-        escape_cells = np.concatenate(escape).astype(np.int64)
-        if np.isfinite(self.cell_weights(np.array([[s_cost]], dtype=costs.dtype))[0, 0]):
-            escape_cells = escape_cells[1:]  # the start is crossable as it is
+        # Let the robot leave the inscribed space it stands in, as the controller does: the
+        # inscribed cells joined to its own within the escape radius (never lethal ones; none
+        # when it stands outside inscribed space, where the controller enters none either).
+        escape_cells = np.zeros((0, 2), dtype=np.int64)
+        if not np.isfinite(self.cell_weights(np.array([[s_cost]], dtype=costs.dtype))[0, 0]):
+            escape_cells = s_rc[None, :].astype(np.int64)
+            if p.start_escape_radius > 0:
+                esc = disc_cells(info, info.cell_to_world(s_rc), p.start_escape_radius)
+                esc = esc[costs[esc[:, 0], esc[:, 1]] == INSCRIBED_INFLATED_OBSTACLE]
+                escape_cells = _joined(np.concatenate([escape_cells, esc]))
         return _Query(
             costs=costs,
             info=info,

@@ -96,6 +96,22 @@ def test_the_navigator_reaches_a_goal_in_an_empty_room():
     assert nav.state.collisions == 0
 
 
+def test_a_goal_in_inscribed_space_is_reached_at_the_planners_nearest_safe_pose():
+    # The goal lies against the wall, in inscribed space: the planner plans to the nearest
+    # free cell within its tolerance, which is farther from the goal than the controller's
+    # xy tolerance; reaching that cell is reaching the goal (Nav2 checks the path's end).
+    config = config_from_dict(
+        {"planner": {"tolerance": 0.4}, "controller": {"xy_goal_tolerance": 0.1}}
+    )
+    nav = Navigator(config=config, occupancy=room())
+    goal = (2.5, 0.2)
+    log = drive(nav, goal)
+    assert nav.state.status == "succeeded", nav.state.reason
+    x, y, _ = log[-1][1]
+    assert 0.1 < math.hypot(x - goal[0], y - goal[1]) <= 0.4 + 0.1
+    np.testing.assert_allclose(nav.last_plan.goal_xy[0], 2.5, atol=0.05)
+
+
 def test_a_bump_stops_forward_motion_at_once(bumped):
     _, log, _ = bumped
     i = next(k for k, entry in enumerate(log) if entry[0] >= 3.0)

@@ -258,3 +258,40 @@ def test_invalid_planner_parameters_raise_config_error_naming_the_key(
 ) -> None:
     with pytest.raises(ConfigError, match=key):
         PlannerParams(**{key: value})
+
+
+def test_a_robot_outside_inscribed_space_is_never_planned_through_it(
+    planner_cls: type[GridPlanner],
+) -> None:
+    # The robot stands on a free cell; a post's inscribed ring lies within the escape radius
+    # on the straight line to the goal. Skimming through the ring would be shorter, but the
+    # controller enters no inscribed cell from outside, so the path goes round it.
+    info = grid(40, 40)
+    occ = np.zeros(info.shape, bool)
+    occ[20, 12] = True
+    costs = inflate(occ, inscribed=0.1, radius=0.2)
+    assert costs[20, 5] == 0 and costs[20, 10] == 253
+    params = PlannerParams(start_escape_radius=0.5, cost_travel_multiplier=0.0, smooth_path=False)
+    res = planner_cls(params=params).plan((costs, info), xy(info, 20, 5), xy(info, 20, 30))
+    assert res.ok
+    rc = info.world_to_cell(res.raw_path)
+    assert (costs[rc[:, 0], rc[:, 1]] >= 253).sum() == 0
+
+
+def test_leaving_inscribed_space_crosses_only_the_inscribed_cells_joined_to_the_start(
+    planner_cls: type[GridPlanner],
+) -> None:
+    # The robot stands in a wall's inscribed band; a post's separate ring lies within the
+    # escape radius on the way to the goal: the path leaves the band, then goes round the ring.
+    info = grid(40, 40)
+    occ = np.zeros(info.shape, bool)
+    occ[:, 2] = True
+    occ[20, 9] = True
+    costs = inflate(occ, inscribed=0.1, radius=0.2)
+    assert costs[20, 4] == 253 and costs[20, 5] < 253 and costs[20, 7] == 253
+    params = PlannerParams(start_escape_radius=0.5, cost_travel_multiplier=0.0, smooth_path=False)
+    res = planner_cls(params=params).plan((costs, info), xy(info, 20, 4), xy(info, 20, 30))
+    assert res.ok
+    rc = info.world_to_cell(res.raw_path)
+    blocked = costs[rc[:, 0], rc[:, 1]] >= 253
+    assert blocked[0] and not blocked[rc[:, 1] >= 5].any()
