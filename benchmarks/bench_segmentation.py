@@ -25,7 +25,7 @@ import torch
 
 from navstack.grid import GridInfo
 from navstack.learning.models import build_model, conv_flops
-from navstack.learning.patches import extract_patches
+from navstack.learning.patches import extract_patches, unknown_cells
 from navstack.learning.segmentation import orientation_angles, rotated_canvas, segment
 
 if TYPE_CHECKING:
@@ -103,7 +103,7 @@ def segmentation_flops(model, t: np.ndarray) -> int:
             total += conv_flops(model, h, w)
             continue
         cv = seg._canvas(padded_map(t), n, float(phi), CellWindow(0, t.shape[0], 0, t.shape[1]))
-        known = ~seg._unknown(t)  # segment() skips what only unknown cells need
+        known = ~unknown_cells(t)  # segment() skips what only unknown cells need
         for rows, cols, _, _ in seg._band_tiles(
             (cv.out_u[known], cv.out_v[known]), cv.values.shape[0], n, seg.DEFAULT_TILE
         ):
@@ -115,14 +115,12 @@ def needed_flops(model, t: np.ndarray) -> int:
     """The work a segmentation cannot avoid: every layer once per output, for each known
     cell of the map and orientation (the issue's floor: 578,556 FLOP per cell and
     orientation for the n = 60 dilated FCN; no halo, no padding)."""
-    from navstack.learning.segmentation import _unknown
-
     per_output = sum(
         2 * c.in_channels * c.out_channels * c.kernel_size[0] * c.kernel_size[1]
         for c in model.modules()
         if isinstance(c, torch.nn.Conv2d)
     )
-    return per_output * int((~_unknown(t)).sum()) * ORIENTATIONS
+    return per_output * int((~unknown_cells(t)).sum()) * ORIENTATIONS
 
 
 #: Run in a child process by :func:`bf16_probe`: fp32 and bf16 matmul seconds, then one small

@@ -174,3 +174,19 @@ def test_command_line_entry_point(tmp_path):
     )
     assert done.returncode == 2 and "invalid choice" in done.stderr
     assert not (tmp_path / "r").exists()
+
+
+def test_segmentation_flop_counts_run_on_a_small_map(suite):
+    # The segmentation benchmark's floor and its kernel count read the library's internals
+    # (canvases, unknown cells, row bands); this keeps them in step with it.
+    import numpy as np
+
+    from benchmarks import bench_segmentation as bs
+    from navstack.learning.models import build_model
+
+    model = build_model("dilated_fcn_lenet", n=60)
+    t = np.zeros((30, 30), np.float32)
+    t[:, :5] = np.nan  # unknown cells need no output
+    needed = bs.needed_flops(model, t)
+    assert needed == bs.needed_flops(model, t[:, 5:])
+    assert bs.segmentation_flops(model, t) >= needed > 0
