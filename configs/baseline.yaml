@@ -23,6 +23,7 @@ costmap:
 
 planner:                     # navstack.planning.dijkstra.PlannerParams (optimal 8-connected A*)
   tolerance: 0.25            # goal tolerance
+  # algorithm: astar         # the default; 'dijkstra' plans with scipy's search (same costs)
   allow_unknown: true
 
 controller:                  # navstack.planning.dwa.DwaParams (DWB names)
