@@ -22,24 +22,15 @@ import warnings
 
 import numpy as np
 
-from navstack.costmap import (
-    INSCRIBED_INFLATED_OBSTACLE,
-    LETHAL_OBSTACLE,
-    MAX_NON_OBSTACLE,
-    NO_INFORMATION,
-)
 from navstack.planning.dijkstra import (
+    BORDER_CODE,
+    ESCAPE_CODE,
     DijkstraPlanner,
     GridPlanner,
     PlannerParams,
     _Found,
     _Query,
 )
-
-#: Codes past uint8 in the kernel's cost grid: a blocked cell the robot may cross to leave
-#: inscribed space, and the blocked border.
-ESCAPE_CODE = 256
-BORDER_CODE = 257
 
 _SQRT2 = math.sqrt(2.0)
 
@@ -211,21 +202,6 @@ def warm_up() -> float:
 class AStarPlanner(GridPlanner):
     """:class:`GridPlanner` searching with A* (octile heuristic, early exit); Dijkstra's
     answers in a fraction of the cells."""
-
-    def weight_table(self) -> np.ndarray:
-        """(258,) travel weight per kernel code: uint8 costs, then escape and border."""
-        p = self.params
-        c = np.arange(256, dtype=np.float64)
-        c[NO_INFORMATION] = p.unknown_cost
-        lut = np.empty(BORDER_CODE + 1)
-        with np.errstate(over="ignore"):  # an absurd multiplier: inf weights, no path
-            lut[:256] = 1.0 + p.cost_travel_multiplier * c / MAX_NON_OBSTACLE
-        lut[[INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE]] = np.inf
-        if not p.allow_unknown:
-            lut[NO_INFORMATION] = np.inf
-        lut[ESCAPE_CODE] = self.escape_weight
-        lut[BORDER_CODE] = np.inf
-        return lut
 
     def _search(self, query: _Query) -> _Found | str:
         compiled = kernels()

@@ -36,7 +36,6 @@ from navstack.costmap import (
     MAX_NON_OBSTACLE,
     NO_INFORMATION,
     as_costs,
-    blocked_mask,
 )
 from navstack.errors import FieldError
 from navstack.geometry import disc_cells
@@ -51,6 +50,11 @@ _STEP_LENGTHS = np.hypot(_OFFSETS[:, 0], _OFFSETS[:, 1])
 
 #: Values of ``PlannerParams.algorithm``.
 ALGORITHMS = ("astar", "dijkstra")
+
+#: Cost codes past uint8 (in :meth:`GridPlanner.weight_table`): a blocked cell the robot may
+#: cross to leave inscribed space, and a blocked border cell.
+ESCAPE_CODE = 256
+BORDER_CODE = 257
 
 
 @dataclass(frozen=True)
@@ -209,6 +213,8 @@ class _Found:
     cells: np.ndarray
     cumulative: np.ndarray
     expanded: int
+    #: The query's weights, when the search built them (smoothing needs them too).
+    weights: np.ndarray | None = None
 
 
 class GridPlanner:
@@ -223,14 +229,25 @@ class GridPlanner:
         """Travel weight of the inscribed cells a robot may cross to leave them."""
         return 1.0 + self.params.cost_travel_multiplier * 253.0 / MAX_NON_OBSTACLE
 
+    def weight_table(self) -> np.ndarray:
+        """(258,) travel weight ``1 + m * cost / 252`` per uint8 cost (inf = obstacle), then
+        per code past uint8 (:data:`ESCAPE_CODE`, :data:`BORDER_CODE`)."""
+        p = self.params
+        c = np.arange(256, dtype=np.float64)
+        c[NO_INFORMATION] = p.unknown_cost
+        lut = np.empty(BORDER_CODE + 1)
+        with np.errstate(over="ignore"):  # an absurd multiplier: inf weights, no path
+            lut[:256] = 1.0 + p.cost_travel_multiplier * c / MAX_NON_OBSTACLE
+        lut[[INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE]] = np.inf
+        if not p.allow_unknown:
+            lut[NO_INFORMATION] = np.inf
+        lut[ESCAPE_CODE] = self.escape_weight
+        lut[BORDER_CODE] = np.inf
+        return lut
+
     def cell_weights(self, costs: np.ndarray) -> np.ndarray:
         """(rows, cols) float64 per-cell travel weight ``1 + m * cost / 252``; inf = obstacle."""
-        p = self.params
-        c = costs.astype(np.float64)
-        c[costs == NO_INFORMATION] = p.unknown_cost
-        w = 1.0 + p.cost_travel_multiplier * c / MAX_NON_OBSTACLE
-        w[blocked_mask(costs, allow_unknown=p.allow_unknown)] = np.inf
-        return w
+        return self.weight_table()[costs]
 
     def query_weights(self, query: _Query) -> np.ndarray:
         """:meth:`cell_weights` with the query's escape cells crossable."""
@@ -253,7 +270,7 @@ class GridPlanner:
         # inscribed cells joined to its own within the escape radius (never lethal ones; none
         # when it stands outside inscribed space, where the controller enters none either).
         escape_cells = np.zeros((0, 2), dtype=np.int64)
-        if not np.isfinite(self.cell_weights(np.array([[s_cost]], dtype=costs.dtype))[0, 0]):
+        if not np.isfinite(self.weight_table()[s_cost]):
             escape_cells = s_rc[None, :].astype(np.int64)
             if p.start_escape_radius > 0:
                 esc = disc_cells(info, info.cell_to_world(s_rc), p.start_escape_radius)
@@ -284,9 +301,6 @@ class GridPlanner:
         the failure reason ('goal_occupied', 'no_path')."""
         raise NotImplementedError
 
-    def _smoothing_weights(self, query: _Query) -> np.ndarray:
-        return self.query_weights(query)
-
     def plan(
         self,
         costmap: Any,
@@ -316,7 +330,7 @@ class GridPlanner:
         if p.smooth_path:
             path = smooth_path(
                 path,
-                self._smoothing_weights(query),
+                found.weights if found.weights is not None else self.query_weights(query),
                 info,
                 cumulative_cost=found.cumulative if len(found.cells) == len(path) else None,
                 spacing=p.path_resolution or info.resolution,
@@ -372,4 +386,5 @@ class DijkstraPlanner(GridPlanner):
             cells=np.stack(np.divmod(chain_arr, cols), axis=-1),
             cumulative=np.concatenate([[0.0], dist[chain_arr[1:]]]),
             expanded=int(np.count_nonzero(dist <= best_dist)),
+            weights=w,
         )
