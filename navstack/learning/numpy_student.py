@@ -29,7 +29,7 @@ from navstack.errors import CheckpointError
 from navstack.grid import OccupancyGrid
 from navstack.learning.checkpoint import ModelConfig, check_weights_file, read_checkpoint
 from navstack.learning.patches import lattice_canvas, padded_map, unknown_cells
-from navstack.learning.resample import resample_back, resample_trinary
+from navstack.learning.resample import on_model_grid
 from navstack.limits import MAX_WEIGHTS_BYTES
 
 #: The student's dilations and input size (``navstack.learning.models.StudentNet``).
@@ -415,12 +415,7 @@ def segment_map(
 ) -> np.ndarray:
     """(rows, cols) float32 collision probabilities of an occupancy map on its own grid,
     as :func:`navstack.learning.segmentation.segment_map` gives them for the student."""
-    trinary = grid.trinary()
-    work, work_info = resample_trinary(
-        trinary, grid.info, model_resolution, source=grid.meta.get("yaml")
-    )
-    probs = resample_back(segment_trinary(net, work), work_info, grid.info)
-    probs[unknown_cells(trinary)] = np.nan
+    probs = on_model_grid(grid, model_resolution, lambda work, _: segment_trinary(net, work))
     return probs.astype(np.float32, copy=False)
 
 

@@ -9,12 +9,13 @@ max over the model cells inside each map cell (conservative for collisions).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from navstack.errors import MapFormatError
-from navstack.grid import GridInfo
-from navstack.learning.patches import gather_cells_framed, padded_map
+from navstack.grid import GridInfo, OccupancyGrid
+from navstack.learning.patches import gather_cells_framed, padded_map, unknown_cells
 from navstack.limits import MAX_MAP_CELLS
 
 
@@ -97,3 +98,20 @@ def resample_back(values: np.ndarray, new: GridInfo, info: GridInfo) -> np.ndarr
     out[hit] = acc[hit]
     out[np.isneginf(out)] = np.nan
     return out
+
+
+def on_model_grid(
+    grid: OccupancyGrid,
+    model_resolution: float,
+    run: Callable[[np.ndarray, GridInfo], np.ndarray],
+) -> np.ndarray:
+    """``run(trinary, info)`` on the map's trinary view at ``model_resolution``
+    (:func:`resample_trinary`), brought back to the map's grid (:func:`resample_back`), NaN
+    where the map is unknown: how every runtime segments a map."""
+    trinary = grid.trinary()
+    work, work_info = resample_trinary(
+        trinary, grid.info, model_resolution, source=grid.meta.get("yaml")
+    )
+    probs = resample_back(run(work, work_info), work_info, grid.info)
+    probs[unknown_cells(trinary)] = np.nan
+    return probs

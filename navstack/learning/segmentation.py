@@ -46,7 +46,7 @@ from navstack.grid import GridInfo, OccupancyGrid
 from navstack.learning.models import CollisionNet
 from navstack.learning.patches import lattice_canvas as _canvas
 from navstack.learning.patches import padded_map, unknown_cells
-from navstack.learning.resample import resample_back, resample_trinary
+from navstack.learning.resample import on_model_grid
 from navstack.limits import MAX_ORIENTATIONS
 
 #: Output cells per tile side when a canvas is cut into tiles (a multiple of 4).
@@ -513,22 +513,19 @@ def segment_map(
     records the model and the settings.
     """
     _orientation_count(orientations)  # before anything is allocated
-    trinary = grid.trinary()
-    work, work_info = resample_trinary(
-        trinary, grid.info, model_resolution, source=grid.meta.get("yaml")
+    probs = on_model_grid(
+        grid,
+        model_resolution,
+        lambda work, work_info: segment_orientations(
+            model,
+            work,
+            orientations=orientations,
+            device=device,
+            dtype=dtype,
+            tile=tile,
+            known_only=work_info == grid.info,  # then unknown cells are NaN anyway
+        ).max(axis=0),
     )
-    same_grid = work_info == grid.info  # then unknown cells are NaN below anyway
-    raw = segment_orientations(
-        model,
-        work,
-        orientations=orientations,
-        device=device,
-        dtype=dtype,
-        tile=tile,
-        known_only=same_grid,
-    ).max(axis=0)
-    probs = resample_back(raw, work_info, grid.info)
-    probs[unknown_cells(trinary)] = np.nan
     meta = {
         "source": "segmentation",
         "model_type": getattr(model, "model_type", type(model).__name__),
