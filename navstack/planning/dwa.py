@@ -32,6 +32,14 @@ the start by half a cell (until it is out; when a LETHAL cell lies within the ro
 and a pose back in inscribed space once out: leaving one obstacle's inscribed space never
 licenses driving into the obstacle beside it (unless no moving rollout would be left).
 
+When no rollout that drives forward is valid (free space for the centre one or two cells
+wide, which a ``sim_time`` arc cannot stay in, or a smoothed path cutting a cell corner at a
+bend in it), lane mode turns the robot in place to the world heading (5 degrees apart) whose
+straight ``lane_step`` move is valid and gets furthest along the path, then creeps forward at
+``lane_speed``; a lane move once begun runs until the robot is ``lane_step`` further along the
+path, before the rotation shim may turn it back towards the path ahead. Without it the robot
+turns on the spot there until the progress checker gives up.
+
 Before sampling, a rotation shim (Nav2 RotationShimController) turns the robot in place while
 the path direction (towards the path point ``forward_sampling_distance`` ahead) is more than
 ``rotate_to_heading_angle`` off, until it is within ``rotate_to_heading_exit_angle``. Within
@@ -69,6 +77,11 @@ class DwaParams:
 
     controller_frequency: float = 10.0
     sim_time: float = 1.7
+    #: When no forward rollout is valid: turn to the heading whose straight move this long
+    #: (m) stays valid and gets furthest along the path, and creep along it; None: never.
+    lane_step: float | None = 0.1
+    #: Forward speed (m/s) of that creep.
+    lane_speed: float = 0.1
     #: Integration step (s) of the rollouts.
     sim_dt: float = 0.1
     vx_samples: int = 20
@@ -123,6 +136,7 @@ class DwaParams:
             "prune_distance",
             "rotate_to_heading_omega",
             "forward_sampling_distance",
+            "lane_speed",
         ]
         for key in positive:
             if not getattr(self, key) > 0:
@@ -166,6 +180,8 @@ class DwaParams:
                 "vx_samples",
                 f"x vth_samples x rollout steps is {points}; the limit is {MAX_ROLLOUT_POINTS}",
             )
+        if self.lane_step is not None and not self.lane_step > 0:
+            raise FieldError("lane_step", f"must be > 0 or null, got {self.lane_step!r}")
         if self.yaw_goal_tolerance is not None and not self.yaw_goal_tolerance > 0:
             raise FieldError(
                 "yaw_goal_tolerance", f"must be > 0 or null, got {self.yaw_goal_tolerance!r}"
@@ -190,8 +206,9 @@ class DwaResult:
     """One control cycle: command ``(v, omega)``, and the chosen rollout ``trajectory`` (T, 3)
     of ``(x, y, theta)`` for drawing.
 
-    ``reason``: 'following_path', 'rotating_to_heading', 'rotating_to_goal', 'goal_reached'
-    (ok, command zero), or 'no_valid_trajectory', 'empty_path' (not ok, command zero).
+    ``reason``: 'following_path', 'rotating_to_heading', 'rotating_to_lane', 'following_lane',
+    'rotating_to_goal', 'goal_reached' (ok, command zero), or 'no_valid_trajectory',
+    'empty_path' (not ok, command zero).
     ``scores`` holds the chosen rollout's weighted critic scores and their ``total``.
     """
 
@@ -258,6 +275,8 @@ class DwaController:
         self._pose: Pose = (0.0, 0.0, 0.0)
         self._last_sign = {"x": 0, "theta": 0}
         self._flip_pose: dict[str, Pose | None] = {"x": None, "theta": None}
+        #: (path key, arc length) the lane mode works towards before anything else runs.
+        self._lane_target: tuple[Any, float] | None = None
 
     # ------------------------------------------------------------------ public
 
@@ -298,6 +317,21 @@ class DwaController:
         local, local_yaw = dense[window], yaws[window]
         local_goal = self._point_at(dense, arc, s0 + p.lookahead_distance)
 
+        # A lane move once begun is finished first: the rotation shim would turn the robot
+        # back towards the path ahead, a heading it cannot move in.
+        lane_target = self._lane_target
+        self._lane_target = None
+        if (
+            lane_target is not None
+            and lane_target[0] == self._path_cache[0]
+            and s0 < lane_target[1]
+        ):
+            lane = self._lane(x, y, th, v0, w0, dense, arc, s0, costs, info)
+            if lane is not None:
+                self._lane_target = lane_target
+                lane.local_goal = local_goal
+                return self._finish(lane)
+
         # Rotation shim: turn in place first when the path leaves far off our heading.
         if p.rotate_to_heading_angle is not None:
             carrot = self._point_at(dense, arc, s0 + p.forward_sampling_distance)
@@ -317,6 +351,13 @@ class DwaController:
         vs, ws = np.repeat(v_axis, len(w_axis)), np.tile(w_axis, len(v_axis))
         traj = self._rollouts(x, y, th, v0, w0, v_axis, w_axis)
         valid, max_cost = self._check(traj, costs, info)
+        if p.lane_step is not None and not (valid & (vs > 0.02)).any():
+            lane = self._lane(x, y, th, v0, w0, dense, arc, s0, costs, info)
+            if lane is not None:
+                self._lane_target = (self._path_cache[0], s0 + p.lane_step)
+                self._rotating = False
+                lane.local_goal = local_goal
+                return self._finish(lane)
         n_valid = int(valid.sum())
         if n_valid == 0:
             return self._finish(
@@ -412,13 +453,23 @@ class DwaController:
         return v, w
 
     def _rollouts(
-        self, x: float, y: float, th: float, v0: float, w0: float, v: np.ndarray, w: np.ndarray
+        self,
+        x: float,
+        y: float,
+        th: float,
+        v0: float,
+        w0: float,
+        v: np.ndarray,
+        w: np.ndarray,
+        *,
+        horizon: float | None = None,
     ) -> np.ndarray:
         """(V * W, T + 1, 3) poses of unicycle rollouts ramping from (v0, w0) to every target
-        pair of (V,) ``v`` and (W,) ``w``, v-major. The speed ramp depends on the v target only,
-        the turn (headings, sines, cosines) on the omega target only: each is computed once."""
+        pair of (V,) ``v`` and (W,) ``w``, v-major, for ``horizon`` s (default sim_time). The
+        speed ramp depends on the v target only, the turn (headings, sines, cosines) on the
+        omega target only: each is computed once."""
         p = self.params
-        n = max(round(p.sim_time / p.sim_dt), 1)
+        n = max(round((p.sim_time if horizon is None else horizon) / p.sim_dt), 1)
         t = p.sim_dt * np.arange(1, n + 1)
         speed = v0 + np.clip(v[:, None] - v0, -p.decel_lim_x * t, p.acc_lim_x * t)  # (V, T)
         turn = w0 + np.clip(w[:, None] - w0, -p.acc_lim_theta * t, p.acc_lim_theta * t)  # (W, T)
@@ -571,6 +622,69 @@ class DwaController:
         return DwaResult(
             v=v_cmd, omega=w_cmd, ok=True, reason=reason, trajectory=traj[0], n_valid=1
         )
+
+    def _lane(
+        self,
+        x: float,
+        y: float,
+        th: float,
+        v0: float,
+        w0: float,
+        dense: np.ndarray,
+        arc: np.ndarray,
+        s0: float,
+        costs: np.ndarray,
+        info: Any,
+    ) -> DwaResult | None:
+        """No forward rollout is valid: the free space is a lane too narrow or too bent for
+        arcs, or the path cuts a cell corner there. Turn in place to the world heading (5
+        degrees apart) whose straight ``lane_step`` move is valid and ends furthest along the
+        path, nearest the path breaking ties; once facing it, creep forward at ``lane_speed``.
+        None when no such heading exists or no creep from here is valid."""
+        p = self.params
+        step = float(p.lane_step)
+        heads = np.radians(np.arange(-180, 180, 5.0))  # world headings: no drift as it turns
+        offsets = wrap_angle(heads - th)
+        # sampled finely: a robot at a cell corner must not seem to slip through it diagonally
+        d = np.linspace(0.0, step, max(math.ceil(step / (0.1 * info.resolution)), 2) + 1)
+        seg = np.empty((len(heads), len(d), 3))
+        seg[:, :, 0] = x + np.cos(heads)[:, None] * d
+        seg[:, :, 1] = y + np.sin(heads)[:, None] * d
+        seg[:, :, 2] = heads[:, None]
+        ok, _ = self._check(seg, costs, info)
+        idx, dist = _nearest_points(seg[:, -1, 0], seg[:, -1, 1], dense[:, 0], dense[:, 1])
+        gain = arc[idx] - s0
+        ok &= (gain > 0.25 * step) & (dist <= step)
+        if not ok.any():
+            return None
+        score = np.where(ok, gain - dist - 1e-3 * np.abs(offsets), -np.inf)
+        speed = min(max(p.lane_speed, p.min_vel_x), self._vmax)
+        if not speed > 0:
+            return None
+        for k in np.argsort(-score, kind="stable")[: int(ok.sum())]:
+            err = float(offsets[k])
+            if abs(err) > math.radians(2.5):
+                return self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane")
+            creep = self._rollouts(
+                x,
+                y,
+                th,
+                v0,
+                w0,
+                np.array([speed]),
+                np.array([0.0]),
+                horizon=max(step / speed, p.sim_dt),
+            )
+            if self._check(creep, costs, info)[0][0]:
+                return DwaResult(
+                    v=speed,
+                    omega=0.0,
+                    ok=True,
+                    reason="following_lane",
+                    trajectory=creep[0],
+                    n_valid=1,
+                )
+        return None
 
     def _at_goal(
         self,

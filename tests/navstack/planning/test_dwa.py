@@ -10,6 +10,7 @@ from scipy import ndimage
 
 from navstack.errors import ConfigError
 from navstack.grid import GridInfo
+from navstack.planning.astar import AStarPlanner
 from navstack.planning.dijkstra import DijkstraPlanner
 from navstack.planning.dwa import DwaController, DwaParams
 from navstack.planning.smoother import SmootherParams, VelocitySmoother
@@ -172,7 +173,14 @@ def test_empty_path_gives_a_zero_command_and_not_ok() -> None:
 
 @pytest.mark.parametrize(
     ("key", "value"),
-    [("sim_time", 0.0), ("vx_samples", 0), ("acc_lim_theta", -1.0), ("footprint_check", "box")],
+    [
+        ("sim_time", 0.0),
+        ("vx_samples", 0),
+        ("acc_lim_theta", -1.0),
+        ("footprint_check", "box"),
+        ("lane_step", 0.0),
+        ("lane_speed", 0.0),
+    ],
 )
 def test_invalid_controller_parameters_raise_config_error_naming_the_key(key, value) -> None:
     with pytest.raises(ConfigError, match=key):
@@ -235,3 +243,44 @@ def test_a_robot_escaping_one_obstacle_is_not_let_into_the_one_beside_it() -> No
     # with no moving way out under that rule, the plain escape rule stands (no trap)
     valid, _ = ctl._check(np.concatenate([deeper, through]), costs, info)
     assert valid.tolist() == [True, True]
+
+
+def _lane_drive(params: DwaParams, start: tuple[float, float, float]) -> tuple[bool, set[str]]:
+    """(goal reached within 30 s, the controller's reasons) for a robot driving the planner's
+    path up a lane one cell wide (cost 160 between inscribed cells), round a right-angle bend
+    and on into open floor: free space no 1.7 s arc stays in, and a bend whose corner the
+    8-connected path cuts."""
+    info = GridInfo(resolution=RES, width=60, height=60)
+    costs = np.full(info.shape, 253, np.uint8)
+    costs[5:31, 20] = 160  # north ...
+    costs[30, 20:45] = 160  # ... then east
+    costs[31, 21:24] = 225
+    costs[25:36, 44:56] = 0
+    plan = AStarPlanner().plan((costs, info), start[:2], (2.5, 1.5))
+    assert plan.ok
+    ctl = DwaController(params=params, robot_radius=RADIUS)
+    pose, vel, reasons = start, (0.0, 0.0), set()
+    for _ in range(300):
+        r = ctl.compute(pose, vel, plan.path, (costs, info))
+        reasons.add(r.reason)
+        if r.reason == "goal_reached":
+            return True, reasons
+        th = pose[2] + r.omega * 0.1
+        pose = (pose[0] + r.v * math.cos(th) * 0.1, pose[1] + r.v * math.sin(th) * 0.1, th)
+        vel = (r.v, r.omega)
+    return False, reasons
+
+
+@pytest.mark.parametrize(
+    "start",
+    [
+        (20.999 * RES, 6.5 * RES, math.radians(70)),  # on the lane's edge, heading off it
+        (20.5 * RES, 6.5 * RES, math.radians(90)),  # on its axis, along it
+        (20.999 * RES, 28.5 * RES, math.radians(60)),  # just before the bend
+    ],
+)
+def test_a_robot_follows_a_lane_one_cell_wide_round_a_bend(start) -> None:
+    reached, reasons = _lane_drive(DwaParams(), start)
+    assert reached and "following_lane" in reasons
+    # Without lane mode it turns on the spot in the lane until the time runs out.
+    assert not _lane_drive(DwaParams(lane_step=None), start)[0]
