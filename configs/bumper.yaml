@@ -15,12 +15,7 @@ costmap:
       track_unknown_space: true
     - name: bumper_layer
       type: bumper
-      # Metres around each impact point (its cell is always marked). 0: the cell the bump
-      # touched, as the map marks a cell an obstacle touches. Chosen on validation pairs: 0.05
-      # marks a cell more of free space, which can close a passage the robot fits through
-      # (kitchen_102): 94.1 % success against 96.8 % on 25 validation worlds at 0.29
-      # collisions per run for both (learned.yaml keeps 0.05: fewer collisions there).
-      radius: 0.0
+      radius: 0.05               # metres around each impact point
       combination: max           # marks also fill unknown cells
     - name: inflation_layer      # always combined last: inflates bumper marks too
       type: inflation
