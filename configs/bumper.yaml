@@ -16,6 +16,13 @@ costmap:
     - name: bumper_layer
       type: bumper
       radius: 0.05               # metres around each impact point
+      # An edge met at one point goes on (a table top, a glass wall): also mark 0.2 m of the
+      # face either side, square to the bump's direction. That part is belief: when the
+      # planner finds no way it is softened for the rest of the run, the point stays LETHAL.
+      # Chosen on validation pairs: 0.27 -> 0.22 collisions per run on the val split (100 %
+      # success both), 0.29 -> 0.25 on 25 validation worlds (94.1 -> 94.7 %); 0.1 and 0.3
+      # gained less. Without the softening, 0.2 cost 8.9 points of success.
+      face: 0.2
       combination: max           # marks also fill unknown cells
     - name: inflation_layer      # always combined last: inflates bumper marks too
       type: inflation

@@ -28,6 +28,7 @@ costmap:
     - name: bumper_layer
       type: bumper
       radius: 0.05
+      face: 0.2                  # the face met, 0.2 m either side (softened when no path)
     - name: inflation_layer
       type: inflation
       inflation_radius: 0.55

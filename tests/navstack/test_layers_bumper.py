@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from navstack.costmap import FREE_SPACE, LETHAL_OBSTACLE, LayeredCostmap, bounds_to_window
+from navstack.errors import FieldError
 from navstack.grid import GridInfo
 from navstack.layers.bumper import BumperLayer, BumperParams
 from navstack.layers.obstacle import ObstacleLayer
@@ -124,3 +125,80 @@ def test_marks_are_redrawn_when_the_map_changes_grid():
     lc.resize(finer)
     lc.update()
     assert lc.costs[41, 41] == LETHAL_OBSTACLE
+
+
+def _faced(face: float = 0.2) -> tuple[LayeredCostmap, BumperLayer]:
+    layer = BumperLayer(BumperParams(radius=0.0, face=face))
+    lc = LayeredCostmap(INFO, [ObstacleLayer(), layer])
+    lc.update()
+    return lc, layer
+
+
+def test_a_bump_with_a_face_marks_the_line_square_to_its_direction():
+    lc, layer = _faced()
+    layer.on_bump(Bump(time=0.0, point=(1.025, 1.025), direction=(2.0, 0.0)), (0.7, 1.0, 0.0))
+    lc.update()
+    lethal = np.argwhere(lc.costs == LETHAL_OBSTACLE)
+    # the face runs along y through the impact cell (20, 20): 0.2 m either side
+    assert lethal[:, 1].tolist() == [20] * 9 and lethal[:, 0].tolist() == list(range(16, 25))
+
+
+def test_a_point_without_a_direction_marks_no_face():
+    lc, layer = _faced()
+    layer.add_point(1.025, 1.025)
+    lc.update()
+    assert np.argwhere(lc.costs == LETHAL_OBSTACLE).tolist() == [[20, 20]]
+
+
+def test_relaxing_softens_the_faces_but_not_the_points_also_for_later_bumps():
+    lc, layer = _faced()
+    layer.add_point(1.025, 1.025, direction=(1.0, 0.0))
+    assert layer.relax() and not layer.relax()  # once
+    layer.add_point(0.525, 1.025, direction=(0.0, 1.0))  # face along x through (20, 10)
+    lc.update()
+    assert np.argwhere(lc.costs == LETHAL_OBSTACLE).tolist() == [[20, 10], [20, 20]]
+    assert (lc.costs[16:25, 20] >= 252).all() and (lc.costs[20, 6:15] >= 252).all()
+    assert lc.costs[18, 20] == lc.costs[20, 8] == 252
+
+
+def test_relaxing_changes_nothing_without_faces():
+    _, layer = _bumper()
+    layer.add_point(1.0, 1.0, direction=(1.0, 0.0))
+    assert not layer.relax()
+
+
+def test_faces_are_remembered_and_an_older_memory_without_directions_still_loads(tmp_path):
+    lc, layer = _faced()
+    layer.add_point(1.025, 1.025, direction=(0.0, -1.0))
+    layer.add_point(0.3, 1.5)
+    lc.update()
+    path = save_memory(tmp_path / "memory.npz", Memory({"b": LayerMemory("bumper", layer.state())}))
+    lc2, fresh = _faced()
+    fresh.restore(load_memory(path).layers["b"].state)
+    lc2.update()
+    np.testing.assert_array_equal(lc2.costs, lc.costs)
+    lc3, old = _faced()
+    old.restore({"points": [[1.025, 1.025]]})  # a memory from before directions were kept
+    lc3.update()
+    assert np.argwhere(lc3.costs == LETHAL_OBSTACLE).tolist() == [[20, 20]]
+
+
+@pytest.mark.parametrize(
+    "state",
+    [
+        {"points": [[1.0, 2.0]], "directions": [[1.0, 0.0], [0.0, 1.0]]},
+        {"points": [[1.0, 2.0]], "directions": [[float("inf"), 0.0]]},
+        {"points": [[1.0, 2.0]], "directions": [[1.0]]},
+    ],
+)
+def test_a_memory_with_bad_directions_is_refused_and_keeps_the_marks(state):
+    _, layer = _faced()
+    layer.add_point(0.5, 0.5)
+    with pytest.raises(ValueError, match="bumper memory"):
+        layer.restore(state)
+    np.testing.assert_array_equal(layer.points, [[0.5, 0.5]])
+
+
+def test_a_negative_face_is_refused_naming_the_key():
+    with pytest.raises(FieldError, match="face"):
+        BumperParams(face=-0.1)
