@@ -15,7 +15,7 @@ from navstack.costmap import (
     Bounds,
     CostLayer,
 )
-from navstack.errors import FieldError
+from navstack.errors import ConfigError, FieldError
 from navstack.geometry import Pose, disc_cells
 from navstack.grid import GridInfo
 from navstack.observations import Bump
@@ -63,6 +63,11 @@ class BumperLayer(CostLayer):
         enabled: bool = True,
     ) -> None:
         super().__init__(params, name=name, combination=combination, enabled=enabled)
+        if self.params.face > 0 and self.combination in ("overwrite", "true_overwrite"):
+            raise ConfigError(
+                f"{self.name}.face: softened faces would overwrite the obstacles of the layers "
+                f"below under combination {self.combination!r}; use max or max_skip_unknown"
+            )
         self._points: list[tuple[float, float]] = []
         #: Unit direction into the obstacle of each point's bump; None when not known.
         self._directions: list[tuple[float, float] | None] = []
@@ -118,13 +123,17 @@ class BumperLayer(CostLayer):
         """No path: the faces marked beyond the impact points (``face``) cost the highest cost
         short of an obstacle from now on, also those of later bumps; the points stay LETHAL.
         For the rest of this layer's life (not memory). True when some cost changed."""
-        if self._relaxed or self.params.face <= 0 or all(d is None for d in self._directions):
+        if self._relaxed or self.params.face <= 0:
             return False
         self._relaxed = True
-        if self._costs is not None:
-            self._costs[...] = NO_INFORMATION
-            for xy, direction in zip(self._points, self._directions, strict=True):
-                self._stamp(xy, direction)
+        if self._costs is None or all(d is None for d in self._directions):
+            return False
+        before = self._costs.copy()
+        self._costs[...] = NO_INFORMATION
+        for xy, direction in zip(self._points, self._directions, strict=True):
+            self._stamp(xy, direction)
+        if np.array_equal(before, self._costs):
+            return False
         self.touch(Bounds.around(self.points, self.radius + float(self.params.face) + self._cell()))
         return True
 
@@ -172,10 +181,19 @@ class BumperLayer(CostLayer):
         memory without ``directions``, from before they were kept, marks points alone)."""
         try:
             points = [(float(x), float(y)) for x, y in state["points"]]
-            raw = state.get("directions") or [None] * len(points)
-            directions = [None if d is None else (float(d[0]), float(d[1])) for d in raw]
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"bumper memory needs 'points' as [[x, y], ...]: {exc}") from None
+        raw = state.get("directions")
+        try:
+            if raw is None:  # a memory from before directions were kept
+                raw = [None] * len(points)
+            if isinstance(raw, str) or any(isinstance(d, str | bool) for d in raw):
+                raise TypeError("not numbers")
+            directions = [None if d is None else _pair(d) for d in raw]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"bumper memory needs 'directions' as [[dx, dy] or null, ...]: {exc}"
+            ) from None
         if len(directions) != len(points):
             raise ValueError(
                 f"bumper memory has {len(directions)} directions for {len(points)} points"
@@ -187,6 +205,14 @@ class BumperLayer(CostLayer):
         self.forget()
         for xy, d in zip(points, directions, strict=True):
             self.add_point(*xy, direction=d)
+
+
+def _pair(d: Any) -> tuple[float, float]:
+    """A stored direction ``[dx, dy]`` as two floats (TypeError or ValueError otherwise)."""
+    dx, dy = d
+    if isinstance(dx, str | bool) or isinstance(dy, str | bool):
+        raise TypeError(f"{d!r} is not two numbers")
+    return float(dx), float(dy)
 
 
 def _unit(direction: Any) -> tuple[float, float] | None:

@@ -351,7 +351,10 @@ class DwaController:
         vs, ws = np.repeat(v_axis, len(w_axis)), np.tile(w_axis, len(v_axis))
         traj = self._rollouts(x, y, th, v0, w0, v_axis, w_axis)
         valid, max_cost = self._check(traj, costs, info)
-        if p.lane_step is not None and not (valid & (vs > 0.02)).any():
+        # "Forward": faster than 2 cm/s, or than half the window's top speed when that is lower
+        # (a high controller frequency, a low acceleration or speed limit).
+        forward = vs > min(0.02, 0.5 * float(v_axis.max()))
+        if p.lane_step is not None and not (valid & forward).any():
             lane = self._lane(x, y, th, v0, w0, dense, arc, s0, costs, info)
             if lane is not None:
                 self._lane_target = (self._path_cache[0], s0 + p.lane_step)
@@ -658,9 +661,12 @@ class DwaController:
         if not ok.any():
             return None
         score = np.where(ok, gain - dist - 1e-3 * np.abs(offsets), -np.inf)
-        speed = min(max(p.lane_speed, p.min_vel_x), self._vmax)
+        # as _window_axes: min_vel_x above a speed limit wins
+        speed = min(max(p.lane_speed, p.min_vel_x), max(self._vmax, p.min_vel_x))
         if not speed > 0:
             return None
+        horizon = min(max(step / speed, p.sim_dt), MAX_ROLLOUT_STEPS * p.sim_dt)
+        turning = abs(w0) > p.oscillation_deadband_theta
         for k in np.argsort(-score, kind="stable")[: int(ok.sum())]:
             err = float(offsets[k])
             if abs(err) > math.radians(2.5):
@@ -673,9 +679,13 @@ class DwaController:
                 w0,
                 np.array([speed]),
                 np.array([0.0]),
-                horizon=max(step / speed, p.sim_dt),
+                horizon=horizon,
             )
-            if self._check(creep, costs, info)[0][0]:
+            creeps = bool(self._check(creep, costs, info)[0][0])
+            if turning and not creeps:
+                # facing it but still turning: the creep would curve; settle on it first
+                return self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane")
+            if creeps:
                 return DwaResult(
                     v=speed,
                     omega=0.0,

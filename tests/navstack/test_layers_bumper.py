@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from navstack.costmap import FREE_SPACE, LETHAL_OBSTACLE, LayeredCostmap, bounds_to_window
-from navstack.errors import FieldError
+from navstack.errors import ConfigError, FieldError
 from navstack.grid import GridInfo
 from navstack.layers.bumper import BumperLayer, BumperParams
 from navstack.layers.obstacle import ObstacleLayer
@@ -189,6 +189,10 @@ def test_faces_are_remembered_and_an_older_memory_without_directions_still_loads
         {"points": [[1.0, 2.0]], "directions": [[1.0, 0.0], [0.0, 1.0]]},
         {"points": [[1.0, 2.0]], "directions": [[float("inf"), 0.0]]},
         {"points": [[1.0, 2.0]], "directions": [[1.0]]},
+        {"points": [[1.0, 2.0]], "directions": [[1.0, 0.0, 7.0]]},
+        {"points": [[1.0, 2.0]], "directions": ["10"]},
+        {"points": [[1.0, 2.0]], "directions": [[True, False]]},
+        {"points": [[1.0, 2.0]], "directions": []},
     ],
 )
 def test_a_memory_with_bad_directions_is_refused_and_keeps_the_marks(state):
@@ -202,3 +206,15 @@ def test_a_memory_with_bad_directions_is_refused_and_keeps_the_marks(state):
 def test_a_negative_face_is_refused_naming_the_key():
     with pytest.raises(FieldError, match="face"):
         BumperParams(face=-0.1)
+
+
+def test_faces_are_refused_with_an_overwriting_combination():
+    with pytest.raises(ConfigError, match="face"):
+        BumperLayer(BumperParams(face=0.2), combination="overwrite")
+    BumperLayer(BumperParams(face=0.0), combination="overwrite")  # points alone: as before
+
+
+def test_relaxing_reports_no_change_when_the_faces_add_no_cell():
+    _, layer = _faced(face=0.01)  # within the impact cell
+    layer.add_point(1.025, 1.025, direction=(1.0, 0.0))
+    assert not layer.relax()

@@ -277,6 +277,7 @@ def _lane_drive(params: DwaParams, start: tuple[float, float, float]) -> tuple[b
         (20.999 * RES, 6.5 * RES, math.radians(70)),  # on the lane's edge, heading off it
         (20.5 * RES, 6.5 * RES, math.radians(90)),  # on its axis, along it
         (20.999 * RES, 28.5 * RES, math.radians(60)),  # just before the bend
+        (20.7 * RES, 12.2 * RES, math.radians(105)),  # arrives at the lane heading turning
     ],
 )
 def test_a_robot_follows_a_lane_one_cell_wide_round_a_bend(start) -> None:
@@ -284,3 +285,28 @@ def test_a_robot_follows_a_lane_one_cell_wide_round_a_bend(start) -> None:
     assert reached and "following_lane" in reasons
     # Without lane mode it turns on the spot in the lane until the time runs out.
     assert not _lane_drive(DwaParams(lane_step=None), start)[0]
+
+
+@pytest.mark.parametrize("params", [{"controller_frequency": 50.0}, {"acc_lim_x": 0.15}])
+def test_lane_mode_stays_off_on_open_floor_when_the_window_is_slow(params) -> None:
+    # From rest the window's top speed is acc_lim_x / controller_frequency (0.02 m/s and less
+    # here): slow forward rollouts are forward rollouts all the same.
+    costs, info = open_floor()
+    ctl = DwaController(params=DwaParams(**params), robot_radius=RADIUS)
+    dt = 1.0 / ctl.params.controller_frequency
+    pose, vel = (1.0, 2.0, math.radians(12)), (0.0, 0.0)
+    for _ in range(60):
+        r = ctl.compute(pose, vel, straight_path(1.0, 3.0, 2.0), (costs, info))
+        assert r.reason == "following_path"
+        th = pose[2] + r.omega * dt
+        pose = (pose[0] + r.v * math.cos(th) * dt, pose[1] + r.v * math.sin(th) * dt, th)
+        vel = (r.v, r.omega)
+    assert pose[0] > 1.05
+
+
+def test_a_tiny_speed_limit_gives_a_bounded_rollout() -> None:
+    costs, info = open_floor()
+    r = DwaController(robot_radius=RADIUS).compute(
+        (1.0, 2.0, 0.0), (0.0, 0.0), straight_path(1.0, 3.0, 2.0), (costs, info), speed_limit=1e-6
+    )
+    assert len(r.trajectory) <= 1001 and r.v <= 1e-6
