@@ -134,11 +134,15 @@ class BumperLayer(CostLayer):
             self._stamp(xy, direction)
         if np.array_equal(before, self._costs):
             return False
-        self.touch(Bounds.around(self.points, self.radius + float(self.params.face) + self._cell()))
+        self.touch(self._marks_bounds())
         return True
 
     def _cell(self) -> float:
         return self.info.resolution if self.info is not None else 0.0
+
+    def _marks_bounds(self) -> Bounds:
+        """World bounds of every mark, faces included."""
+        return Bounds.around(self.points, self.radius + float(self.params.face) + self._cell())
 
     def add_point(
         self, x: float, y: float, *, direction: tuple[float, float] | None = None
@@ -157,7 +161,7 @@ class BumperLayer(CostLayer):
 
     def forget(self) -> Bounds:
         """Remove every mark; return the world bounds that changed."""
-        bounds = Bounds.around(self.points, self.radius + float(self.params.face) + self._cell())
+        bounds = self._marks_bounds()
         self._points.clear()
         self._directions.clear()
         if self._costs is not None:
@@ -187,8 +191,6 @@ class BumperLayer(CostLayer):
         try:
             if raw is None:  # a memory from before directions were kept
                 raw = [None] * len(points)
-            if isinstance(raw, str) or any(isinstance(d, str | bool) for d in raw):
-                raise TypeError("not numbers")
             directions = [None if d is None else _pair(d) for d in raw]
         except (TypeError, ValueError) as exc:
             raise ValueError(

@@ -222,6 +222,11 @@ class DwaResult:
     local_goal: np.ndarray | None = None
 
 
+#: World headings the lane mode chooses among, 5 degrees apart (fixed in the world, so the
+#: choice does not drift as the robot turns).
+_LANE_HEADINGS = np.radians(np.arange(-180, 180, 5.0))
+
+
 def _sign(x: float, deadband: float) -> int:
     return 0 if abs(x) <= deadband else (1 if x > 0 else -1)
 
@@ -319,16 +324,14 @@ class DwaController:
 
         # A lane move once begun is finished first: the rotation shim would turn the robot
         # back towards the path ahead, a heading it cannot move in.
-        lane_target = self._lane_target
-        self._lane_target = None
+        lane_target, self._lane_target = self._lane_target, None
         if (
             lane_target is not None
             and lane_target[0] == self._path_cache[0]
             and s0 < lane_target[1]
         ):
-            lane = self._lane(x, y, th, v0, w0, dense, arc, s0, costs, info)
+            lane = self._lane(x, y, th, v0, w0, dense, arc, s0, costs, info, lane_target)
             if lane is not None:
-                self._lane_target = lane_target
                 lane.local_goal = local_goal
                 return self._finish(lane)
 
@@ -355,10 +358,9 @@ class DwaController:
         # (a high controller frequency, a low acceleration or speed limit).
         forward = vs > min(0.02, 0.5 * float(v_axis.max()))
         if p.lane_step is not None and not (valid & forward).any():
-            lane = self._lane(x, y, th, v0, w0, dense, arc, s0, costs, info)
+            target = (self._path_cache[0], s0 + p.lane_step)
+            lane = self._lane(x, y, th, v0, w0, dense, arc, s0, costs, info, target)
             if lane is not None:
-                self._lane_target = (self._path_cache[0], s0 + p.lane_step)
-                self._rotating = False
                 lane.local_goal = local_goal
                 return self._finish(lane)
         n_valid = int(valid.sum())
@@ -638,15 +640,38 @@ class DwaController:
         s0: float,
         costs: np.ndarray,
         info: Any,
+        target: tuple[Any, float],
     ) -> DwaResult | None:
         """No forward rollout is valid: the free space is a lane too narrow or too bent for
         arcs, or the path cuts a cell corner there. Turn in place to the world heading (5
         degrees apart) whose straight ``lane_step`` move is valid and ends furthest along the
         path, nearest the path breaking ties; once facing it, creep forward at ``lane_speed``.
-        None when no such heading exists or no creep from here is valid."""
+        With a result the lane move towards ``target`` (path key, arc length) is latched and
+        the rotation shim released; None when no such heading exists or no creep from here is
+        valid."""
+        res = self._lane_command(x, y, th, v0, w0, dense, arc, s0, costs, info)
+        if res is not None:
+            self._lane_target = target
+            self._rotating = False
+        return res
+
+    def _lane_command(
+        self,
+        x: float,
+        y: float,
+        th: float,
+        v0: float,
+        w0: float,
+        dense: np.ndarray,
+        arc: np.ndarray,
+        s0: float,
+        costs: np.ndarray,
+        info: Any,
+    ) -> DwaResult | None:
+        """The command of :meth:`_lane`, without its latch."""
         p = self.params
         step = float(p.lane_step)
-        heads = np.radians(np.arange(-180, 180, 5.0))  # world headings: no drift as it turns
+        heads = _LANE_HEADINGS
         offsets = wrap_angle(heads - th)
         # sampled finely: a robot at a cell corner must not seem to slip through it diagonally
         d = np.linspace(0.0, step, max(math.ceil(step / (0.1 * info.resolution)), 2) + 1)
@@ -667,21 +692,15 @@ class DwaController:
             return None
         horizon = min(max(step / speed, p.sim_dt), MAX_ROLLOUT_STEPS * p.sim_dt)
         turning = abs(w0) > p.oscillation_deadband_theta
+        creep, creeps = None, False  # the same move whichever heading it faces: rolled once
         for k in np.argsort(-score, kind="stable")[: int(ok.sum())]:
             err = float(offsets[k])
             if abs(err) > math.radians(2.5):
                 return self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane")
-            creep = self._rollouts(
-                x,
-                y,
-                th,
-                v0,
-                w0,
-                np.array([speed]),
-                np.array([0.0]),
-                horizon=horizon,
-            )
-            creeps = bool(self._check(creep, costs, info)[0][0])
+            if creep is None:
+                speeds, omegas = np.array([speed]), np.array([0.0])
+                creep = self._rollouts(x, y, th, v0, w0, speeds, omegas, horizon=horizon)
+                creeps = bool(self._check(creep, costs, info)[0][0])
             if turning and not creeps:
                 # facing it but still turning: the creep would curve; settle on it first
                 return self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane")
