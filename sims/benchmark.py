@@ -121,8 +121,8 @@ BUILTIN_CONFIGS: dict[str, BenchConfig] = {
         BenchConfig("baseline", str(CONFIG_DIR / "baseline.yaml")),
         BenchConfig("bumper", str(CONFIG_DIR / "bumper.yaml")),
         BenchConfig("learned", str(CONFIG_DIR / "learned.yaml")),
-        # online learning fine-tunes the paper's network: its stack, learning synchronously
-        BenchConfig("learned_online", str(CONFIG_DIR / "learned_paper_network.yaml"), online=True),
+        # the learned stack learning synchronously (runs are reproducible)
+        BenchConfig("learned_online", str(CONFIG_DIR / "learned.yaml"), online=True),
         BenchConfig("oracle", str(CONFIG_DIR / "baseline.yaml"), map="oracle"),
     )
 }

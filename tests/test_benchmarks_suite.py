@@ -190,3 +190,27 @@ def test_segmentation_flop_counts_run_on_a_small_map(suite):
     needed = bs.needed_flops(model, t)
     assert needed == bs.needed_flops(model, t[:, 5:])
     assert bs.segmentation_flops(model, t) >= needed > 0
+
+
+@pytest.mark.parametrize("form", ["fft", "winograd3", "winograd6"])
+@pytest.mark.parametrize("size", [(60, 60), (71, 93)])
+def test_fc1_kernel_forms_equal_the_direct_layer(suite, form, size):
+    # benchmarks/fc1_kernel_forms.py times these against oneDNN; the times mean something only
+    # if each form computes the same layer (odd sizes: the sub-grid and tile padding)
+    import torch
+
+    from benchmarks import fc1_kernel_forms as kf
+
+    gen = torch.Generator().manual_seed(0)
+    conv = torch.nn.Conv2d(16, 120, kernel_size=12, dilation=4)
+    with torch.no_grad():
+        conv.weight.copy_(torch.randn(conv.weight.shape, generator=gen) * 0.05)
+        x = torch.rand((2, 16, *size), generator=gen)
+        fn = {
+            "fft": lambda: kf.FFTConv(conv),
+            "winograd3": lambda: kf.Winograd(conv, 3, (0, 1, -1, 2)),
+            "winograd6": lambda: kf.Winograd(conv, 6, (0, 1, -1, 2, -2, 0.5, -0.5)),
+        }[form]()
+        ref, got = conv(x), fn(x)
+    assert got.shape == ref.shape
+    assert float((got - ref).abs().max()) < 1e-3 * float(ref.abs().max())

@@ -45,7 +45,7 @@ from navstack.errors import FieldError
 from navstack.experience import CollisionExample
 from navstack.geometry import Pose, disc_cells
 from navstack.grid import OCCUPIED, GridInfo, OccupancyGrid
-from navstack.learning import BUNDLED_MODEL, PAPER_MODEL
+from navstack.learning import BUNDLED_MODEL, PAPER_MODEL  # noqa: F401 (re-exported)
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import OCCUPIED_FLOOR, layer_scores
 from navstack.limits import MAX_ONLINE_STEPS, MAX_ORIENTATIONS, check_finite_fields
@@ -58,16 +58,14 @@ def model_folder(params: LearnedParams) -> Path:
     """The checkpoint folder a learned layer with ``params`` loads."""
     if params.model:
         return Path(params.model)
-    return PAPER_MODEL if params.online else BUNDLED_MODEL
+    return BUNDLED_MODEL
 
 
 @dataclass(frozen=True)
 class LearnedParams:
     """Parameters of the learned layer (``type: learned``)."""
 
-    #: Checkpoint directory (config.yml + model.pkl); None = the bundled model (the paper's
-    #: network when ``online``: the bundled student answers for the worst heading only, and a
-    #: bump teaches one heading).
+    #: Checkpoint directory (config.yml + model.pkl); None = the bundled model (the student).
     model: str | None = None
     #: Cells whose score is above it are LETHAL (and inflated like any obstacle).
     threshold: float = 0.5
@@ -235,13 +233,8 @@ class LearnedLayer(CostLayer):
     ) -> None:
         super().__init__(params, name=name, combination=combination, enabled=enabled)
         self._lock = threading.Lock()
-        if self.params.online:
-            if model is not None:
-                self._check_online(model, "model")
-            elif self.params.model:  # refused when the config is read, not at the first bump
-                from navstack.learning.checkpoint import read_checkpoint
-
-                self._check_online(read_checkpoint(self.params.model)[0], self.params.model)
+        if self.params.online and model is not None:
+            self._check_online(model, "model")
         self._model = model
         self._model_resolution = 0.05
         self._calibration: Calibration | None = None
@@ -461,8 +454,6 @@ class LearnedLayer(CostLayer):
 
             path = model_folder(self.params)
             model, cfg = load_checkpoint(path)
-            if self.params.online:
-                self._check_online(model, path)
             self._model = model
             self._model_resolution = float(cfg.resolution)
             self._calibration = cfg.calibration
@@ -470,14 +461,17 @@ class LearnedLayer(CostLayer):
 
     @staticmethod
     def _check_online(model, source) -> None:
-        """FieldError naming ``online`` when ``model`` (a network or its config) is one a bump
-        cannot teach: a heading-free student."""
-        kind = getattr(model, "model_type", "")
-        if kind == "student" or getattr(model, "orientation_free", False):
+        """FieldError naming ``online`` when ``model`` is one a bump cannot teach: not a torch
+        network (the numpy runtime of the student only runs it)."""
+        import torch
+
+        if not isinstance(model, torch.nn.Module) or not any(
+            p.requires_grad for p in model.parameters()
+        ):
             raise FieldError(
                 "online",
-                f"{source}: a {kind} network has no per-heading output to learn a bump's "
-                "heading; fine-tune a per-heading network (model: null uses the paper's)",
+                f"{source}: a {type(model).__name__} has no trainable torch parameters to "
+                "fine-tune; give a torch network (a checkpoint folder loads as one)",
             )
 
     def set_model(self, model, *, resolution: float | None = None) -> None:

@@ -221,11 +221,24 @@ class StudentNet(CollisionNet):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 1, H, W) occupancy -> (B, 2, H - 95, W - 95) logits (heading-free)."""
+        return self.head_logits(self.features(x))
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 1, H, W) occupancy -> (B, C, H - 95, W - 95): the convolutions' output, what
+        the 1 x 1 head classifies (online learning tunes the head alone)."""
         self._check_input(x)
         x = x[..., 1:, 1:]
         for conv in self.convs:
             x = F.relu(conv(x))
-        return self.out(F.relu(self.head(x)))
+        return x
+
+    def head_logits(self, features: torch.Tensor) -> torch.Tensor:
+        """(B, C, h, w) :meth:`features` -> (B, 2, h, w) logits."""
+        return self.out(F.relu(self.head(features)))
+
+    def head_parameters(self):
+        """The parameters of the 1 x 1 head (what a heading-free fine-tune changes)."""
+        return [*self.head.parameters(), *self.out.parameters()]
 
     def extra_repr(self) -> str:
         return f"input_size={self.input_size}, widths={list(self.widths)}"

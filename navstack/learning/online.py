@@ -70,17 +70,23 @@ def experience_patches(
     grid: OccupancyGrid,
     n: int,
     resolution: float | None = None,
+    *,
+    heading_free: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(N, n, n) patches and (N,) labels of experience examples on the robot's map, at the
     model's ``resolution`` (the map's own when None), as segmentation resamples it.
 
     A bump is oriented into the obstacle (DESIGN.md 6); a free example keeps the robot's
-    heading, which is what ``CollisionExample.theta`` gives for both.
+    heading, which is what ``CollisionExample.theta`` gives for both. ``heading_free``
+    patches are the map unrotated, as a heading-free network (the student) sees it.
     """
     trinary, info = grid.trinary(), grid.info
     if resolution is not None:
         trinary, info = resample_trinary(trinary, info, resolution)
-    poses = np.array([[e.point[0], e.point[1], e.theta] for e in examples], dtype=np.float64)
+    poses = np.array(
+        [[e.point[0], e.point[1], 0.0 if heading_free else e.theta] for e in examples],
+        dtype=np.float64,
+    )
     labels = np.array([e.label for e in examples], dtype=np.int64)
     return extract_patches(trinary, info, poses.reshape(-1, 3), n), labels
 
@@ -95,6 +101,8 @@ def fine_tune(
     new = copy.deepcopy(model)
     if not examples:
         return new
+    if getattr(new, "orientation_free", False):
+        return _fine_tune_heading_free(new, examples, grid, params)
     x, y = experience_patches(examples, grid, int(model.input_size), params.resolution)
     xt = torch.from_numpy(x).unsqueeze(1)
     yt = torch.from_numpy(y)
@@ -110,6 +118,55 @@ def fine_tune(
         loss.backward()
         opt.step()
     new.eval()
+    _check_finite(new, xt, len(examples))
+    return new
+
+
+#: Free examples a heading-free fine-tune keeps the network's own answer on (a seeded draw).
+MAX_ANCHORS = 256
+
+
+def _fine_tune_heading_free(
+    new: torch.nn.Module,
+    examples: Sequence[CollisionExample],
+    grid: OccupancyGrid,
+    params: OnlineParams,
+) -> torch.nn.Module:
+    """Fine-tune a heading-free network (it answers for a cell's worst heading) in place.
+
+    A bump says the cell collides at some heading, so at the worst one: a collision example.
+    A free example says only that the heading driven was free, so it cannot lower the worst
+    heading's answer: there the network's own current answer is the target, which anchors
+    what the bumps must not move. Only the 1 x 1 head learns, on features computed once per
+    patch (a step through the whole student costs ~1.6 GFLOP per patch).
+    """
+    rng = np.random.default_rng(params.seed + len(examples))
+    bumps = [e for e in examples if e.label == 1]
+    free = [e for e in examples if e.label != 1]
+    if not bumps:
+        return new
+    if len(free) > MAX_ANCHORS:
+        free = [free[i] for i in np.sort(rng.choice(len(free), MAX_ANCHORS, replace=False))]
+    x, _ = experience_patches(
+        bumps + free, grid, int(new.input_size), params.resolution, heading_free=True
+    )
+    xt = torch.from_numpy(x).unsqueeze(1)
+    new.eval()
+    with torch.no_grad():
+        feats = torch.cat([new.features(xt[s : s + 64]) for s in range(0, len(xt), 64)])
+        target = torch.softmax(new.head_logits(feats).reshape(len(feats), 2), dim=1)
+    target[: len(bumps)] = torch.tensor([0.0, 1.0])
+    weight = torch.ones(len(xt))
+    weight[: len(bumps)] = params.collision_weight
+    head = list(new.head_parameters())
+    opt = torch.optim.SGD(head, lr=params.lr)
+    for _ in range(params.steps):
+        idx = torch.from_numpy(rng.integers(0, len(xt), size=min(params.batch_size, len(xt))))
+        logp = F.log_softmax(new.head_logits(feats[idx]).reshape(len(idx), 2), dim=1)
+        loss = -((target[idx] * logp).sum(dim=1) * weight[idx]).sum() / weight[idx].sum()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
     _check_finite(new, xt, len(examples))
     return new
 

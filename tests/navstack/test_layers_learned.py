@@ -276,27 +276,27 @@ def test_the_layer_loads_its_model_from_the_checkpoint_directory(tmp_path):
         assert torch.equal(layer.model.state_dict()[k], v)
 
 
-def test_the_default_model_is_the_student_and_online_learning_fine_tunes_the_paper_network(
-    tmp_path,
-):
+def test_the_default_model_is_the_student_online_too_and_only_torch_networks_learn(tmp_path):
     from navstack.layers.learned import model_folder
     from navstack.learning import BUNDLED_MODEL, PAPER_MODEL
     from navstack.learning.models import StudentNet
+    from navstack.learning.numpy_student import load as load_numpy_student
 
     assert model_folder(LearnedParams()) == BUNDLED_MODEL
-    assert model_folder(LearnedParams(online=True)) == PAPER_MODEL
+    assert model_folder(LearnedParams(online=True)) == BUNDLED_MODEL
     assert model_folder(LearnedParams(model="x", online=True)) == Path("x")
     assert isinstance(LearnedLayer(LearnedParams()).model, StudentNet)
     online = LearnedLayer(LearnedParams(online=True, online_mode="sync"))
-    assert online.model.model_type == "dilated_fcn_lenet"
-    # a heading-free network cannot learn a bump's heading: refused when the layer is built
-    # (naming the key), given as a network, or swapped in
-    with pytest.raises(FieldError, match=r"^online .*student_96.*per-heading"):
-        LearnedLayer(LearnedParams(model=str(BUNDLED_MODEL), online=True))
-    with pytest.raises(FieldError, match=r"^online model: a student network"):
-        LearnedLayer(LearnedParams(online=True), model=StudentNet())
-    with pytest.raises(FieldError, match=r"^online set_model: a student network"):
-        online.set_model(StudentNet())
+    assert isinstance(online.model, StudentNet)
+    paper = LearnedLayer(LearnedParams(model=str(PAPER_MODEL), online=True))
+    assert paper.model.model_type == "dilated_fcn_lenet"
+    # the numpy runtime only runs the student: refused (naming the key) as a network or swap
+    fixed, _ = load_numpy_student(BUNDLED_MODEL)
+    with pytest.raises(FieldError, match=r"^online model: a NumpyStudent has no trainable"):
+        LearnedLayer(LearnedParams(online=True), model=fixed)
+    with pytest.raises(FieldError, match=r"^online set_model: a NumpyStudent"):
+        online.set_model(fixed)
+    online.set_model(StudentNet())  # a torch student is fine
 
 
 def test_a_bad_model_path_is_a_checkpoint_error_naming_the_file(tmp_path):

@@ -232,17 +232,21 @@ def test_a_worlds_pairs_depend_on_the_seed_and_that_world_alone() -> None:
     assert ((p.start[0] - p.goal[0]) ** 2 + (p.start[1] - p.goal[1]) ** 2) ** 0.5 >= 3.0
 
 
-def test_learned_online_is_the_paper_networks_stack_learning_synchronously() -> None:
+def test_learned_online_is_the_learned_stack_learning_synchronously() -> None:
+    import dataclasses
+
     from navstack.layers.learned import model_folder
-    from navstack.learning import PAPER_MODEL
+    from navstack.learning import BUNDLED_MODEL
 
     learned = bm.BUILTIN_CONFIGS["learned"].load()
     online = bm.BUILTIN_CONFIGS["learned_online"].load()
     (a,) = [p for p in learned.costmap.plugins if p.type == "learned"]
     (b,) = [p for p in online.costmap.plugins if p.type == "learned"]
     assert (a.params.online, b.params.online, b.params.online_mode) == (False, True, "sync")
-    assert model_folder(b.params).resolve() == PAPER_MODEL.resolve()
-    assert b.params.graded_cost == a.params.graded_cost and b.params.threshold == 0.5
+    assert model_folder(b.params).resolve() == BUNDLED_MODEL.resolve()
+    # until its first bump it is the frozen learned stack: the same settings otherwise
+    same = dataclasses.replace(b.params, online=False, online_mode=a.params.online_mode)
+    assert same == a.params
     assert online.controller == learned.controller
     assert bm.BUILTIN_CONFIGS["oracle"].map == "oracle"
     with pytest.raises(ScenarioError, match="no learned layer"):

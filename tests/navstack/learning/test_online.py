@@ -86,6 +86,47 @@ def test_fine_tune_without_experience_is_an_unchanged_copy():
     assert new is not model and _same(new, model)
 
 
+def _student_probs(model: torch.nn.Module, patches: np.ndarray) -> np.ndarray:
+    with torch.no_grad():
+        logits = model(torch.from_numpy(patches).unsqueeze(1)).reshape(len(patches), 2)
+    return torch.softmax(logits, dim=1)[:, 1].numpy()
+
+
+def hall() -> OccupancyGrid:
+    """8 x 8 m hall at 0.05 m: walls and, near one corner, the room's block (rows 10:14,
+    cols 8:20); a 96-cell student patch far from it sees open floor."""
+    data = np.zeros((160, 160), dtype=np.float32)
+    data[:, 0] = data[:, -1] = data[0, :] = data[-1, :] = 1.0
+    data[10:14, 8:20] = 1.0
+    return OccupancyGrid(GridInfo(0.05, 160, 160, 0.0, 0.0, 0.0), data)
+
+
+def test_a_heading_free_network_learns_bumps_at_the_cell_unrotated_and_only_in_its_head():
+    model = seeded_model("student", 96, seed=1)  # the student answers for the worst heading
+    bumps_ = [bump(x, t) for t, x in enumerate(np.linspace(0.45, 0.95, 6))]
+    ex = bumps_ + [free(x, y) for x in (5.0, 5.5, 6.0) for y in (5.0, 6.0)]
+    patches, labels = experience_patches(ex, hall(), 96, heading_free=True)
+    # unrotated: the bump heading +y sees the block where a heading-0 patch of its cell does
+    zero = [CollisionExample(0.0, e.pose, e.point, (1.0, 0.0), e.label) for e in ex]
+    assert np.array_equal(patches, experience_patches(zero, hall(), 96)[0])
+    new = fine_tune(model, ex, hall(), OnlineParams())
+    bumps = labels == 1
+    p0, p1 = _student_probs(model, patches), _student_probs(new, patches)
+    assert p1[bumps].mean() > p0[bumps].mean() + 0.1
+    # a free example only proves one heading: the network keeps its own answer there
+    assert np.abs(p1[~bumps] - p0[~bumps]).max() < np.abs(p1[bumps] - p0[bumps]).min()
+    changed = {k for k, v in new.state_dict().items() if not torch.equal(v, model.state_dict()[k])}
+    assert changed and all(k.startswith(("head.", "out.")) for k in changed)
+    again = fine_tune(model, ex, hall(), OnlineParams())
+    assert _same(again, new)  # seeded: the same experience gives the same network
+
+
+def test_a_heading_free_network_without_a_bump_is_an_unchanged_copy():
+    model = seeded_model("student", 96, seed=1)
+    new = fine_tune(model, [e for e in experience() if e.label == 0], room(), FAST)
+    assert new is not model and _same(new, model)
+
+
 def test_sync_learner_hands_over_a_model_at_once_and_only_once():
     learner = OnlineLearner(params=FAST, mode="sync")
     assert learner.poll() is None
