@@ -236,6 +236,9 @@ class LearnedLayer(CostLayer):
         if self.params.online and model is not None:
             self._check_online(model, "model")
         self._model = model
+        #: The network as configured (loaded, given or set_model'd), never a fine-tuned one:
+        #: a heading-free network's head is refitted from it on all the experience.
+        self._configured = model
         self._model_resolution = 0.05
         self._calibration: Calibration | None = None
         #: True once the network differs from the configured checkpoint (fine-tuned/restored).
@@ -374,6 +377,8 @@ class LearnedLayer(CostLayer):
         if self._learner is None or example.label != 1 or self._grid is None:
             return
         model = self.model  # loads the checkpoint (and its resolution) on first use
+        if getattr(model, "orientation_free", False) and self._configured is not None:
+            model = self._configured  # its head is refitted on all the experience: no drift
         self._learner.params = dataclasses.replace(
             self._learner.params, resolution=self._model_resolution
         )
@@ -387,7 +392,7 @@ class LearnedLayer(CostLayer):
         new = self._learner.poll()
         if new is None:
             return False
-        self.set_model(new)
+        self._use(new)
         self._adapted = True
         return True
 
@@ -436,7 +441,18 @@ class LearnedLayer(CostLayer):
                 resolution = float(state["resolution"])
             except (KeyError, TypeError, ValueError):
                 raise ValueError("learned memory needs a 'resolution'") from None
-            self.set_model(model_from_state(state, source=self.name), resolution=resolution)
+            new = model_from_state(state, source=self.name)
+            # the configured network; loading it now also brings its checkpoint's calibration
+            base = self._configured if self._configured is not None else self.model
+            if (new.model_type, new.input_size) != (base.model_type, base.input_size):
+                raise ValueError(
+                    f"learned memory holds a {new.model_type} network (input {new.input_size})"
+                    f" but the layer runs a {base.model_type} (input {base.input_size}): "
+                    "start without that memory or configure its network"
+                )
+            if self.params.online:
+                self._check_online(new, "memory")
+            self._use(new, resolution)
             self._adapted = True
 
     def close(self) -> None:
@@ -454,7 +470,7 @@ class LearnedLayer(CostLayer):
 
             path = model_folder(self.params)
             model, cfg = load_checkpoint(path)
-            self._model = model
+            self._model = self._configured = model
             self._model_resolution = float(cfg.resolution)
             self._calibration = cfg.calibration
         return self._model
@@ -462,22 +478,34 @@ class LearnedLayer(CostLayer):
     @staticmethod
     def _check_online(model, source) -> None:
         """FieldError naming ``online`` when ``model`` is one a bump cannot teach: not a torch
-        network (the numpy runtime of the student only runs it)."""
+        network (the numpy runtime of the student only runs it), or one whose parameters the
+        fine-tune trains are frozen (a heading-free network's head)."""
         import torch
 
-        if not isinstance(model, torch.nn.Module) or not any(
-            p.requires_grad for p in model.parameters()
-        ):
+        if not isinstance(model, torch.nn.Module):
+            trained = []
+        elif getattr(model, "orientation_free", False):
+            trained = list(model.head_parameters()) if hasattr(model, "head_parameters") else []
+        else:
+            trained = list(model.parameters())
+        if not trained or not all(p.requires_grad for p in trained):
             raise FieldError(
                 "online",
                 f"{source}: a {type(model).__name__} has no trainable torch parameters to "
-                "fine-tune; give a torch network (a checkpoint folder loads as one)",
+                "fine-tune (a heading-free network: its head); give a torch network (a "
+                "checkpoint folder loads as one)",
             )
 
     def set_model(self, model, *, resolution: float | None = None) -> None:
-        """Swap in a new network (atomically: between two updates) and re-segment the map."""
+        """Swap in a new network (atomically: between two updates) and re-segment the map; it
+        is the layer's configured network from now on."""
         if self.params.online:
             self._check_online(model, "set_model")
+        self._use(model, resolution)
+        self._configured = model
+
+    def _use(self, model, resolution: float | None = None) -> None:
+        """Run ``model`` (a fine-tuned or remembered one: the configured network stays)."""
         with self._lock:
             self._model = model
             if resolution is not None:

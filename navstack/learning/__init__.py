@@ -40,7 +40,7 @@ def checkpoint_config_path(directory: str | Path) -> Path:
 
 _MODELS = Path(__file__).resolve().parent.parent / "data" / "models"
 #: The paper's network as navstack trained it (the dilated FCN LeNet; its MODEL_CARD.md): the
-#: teacher of the bundled student, and the network online learning fine-tunes.
+#: teacher of the bundled student, and the per-heading network to fine-tune online.
 PAPER_MODEL = _MODELS / "dilated_fcn_lenet_60"
 #: The default model of the learned layer and of ``navstack segment``: the single-pass student
 #: distilled from :data:`PAPER_MODEL` (within a point of its AP and hidden-cell recall, 13x

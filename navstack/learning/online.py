@@ -5,9 +5,12 @@ from scratch (``navstack retrain``). On the robot that is too slow to do after e
 :class:`OnlineLearner` fine-tunes a copy of the current network on the experience gathered so
 far (bumps as collisions, collision-free driving as free examples, on the robot's own map)
 with the paper's weighted loss, ``OnlineParams.steps`` SGD steps (150) at a small learning
-rate, and hands the new network over when it is ready. In ``background`` mode this runs in a
-thread and the learned layer swaps the network in between two control cycles; ``sync`` mode
-fine-tunes in the caller, so closed-loop runs stay reproducible.
+rate, and hands the new network over when it is ready. A heading-free network (the bundled
+student) learns in its 1 x 1 head alone, with the network's own answer as the target of free
+examples (:func:`fine_tune`); the learned layer refits it from the configured network on all
+the experience each time, so what it believes does not drift. In ``background`` mode this
+runs in a thread and the learned layer swaps the network in between two control cycles;
+``sync`` mode fine-tunes in the caller, so closed-loop runs stay reproducible.
 
 An update that yields a non-finite weight, or non-finite probabilities on its own training
 patches, is discarded: the previous network stays in use, and the event is logged (logger
@@ -118,7 +121,9 @@ def fine_tune(
         loss.backward()
         opt.step()
     new.eval()
-    _check_finite(new, xt, len(examples))
+    with torch.no_grad():
+        logits = new(xt[:256]).reshape(min(len(xt), 256), 2)
+    _check_finite(new, logits, len(examples))
     return new
 
 
@@ -167,19 +172,20 @@ def _fine_tune_heading_free(
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-    _check_finite(new, xt, len(examples))
+    new.eval()
+    with torch.no_grad():  # only the head changed: its answer on the kept features
+        logits = new.head_logits(feats[:256]).reshape(min(len(feats), 256), 2)
+    _check_finite(new, logits, len(examples))
     return new
 
 
-def _check_finite(model: torch.nn.Module, x: torch.Tensor, n: int) -> None:
-    """DiscardedUpdate unless every weight of ``model`` and its probabilities on ``x`` (its
-    training patches) are finite."""
+def _check_finite(model: torch.nn.Module, logits: torch.Tensor, n: int) -> None:
+    """DiscardedUpdate unless every weight of ``model`` and the probabilities of its
+    ``logits`` (on its training patches) are finite."""
     for name, t in model.state_dict().items():
         if t.is_floating_point() and not bool(torch.isfinite(t).all()):
             raise DiscardedUpdate(f"non-finite weight in {name} after fine-tuning on {n} examples")
-    with torch.no_grad():
-        p = torch.softmax(model(x[:256]).reshape(min(len(x), 256), 2).float(), dim=-1)
-    if not bool(torch.isfinite(p).all()):
+    if not bool(torch.isfinite(torch.softmax(logits.float(), dim=-1)).all()):
         raise DiscardedUpdate(f"non-finite probabilities after fine-tuning on {n} examples")
 
 

@@ -10,7 +10,7 @@ import torch
 from learning_helpers import seeded_model
 
 import navstack.learning.online as online
-from navstack.errors import CheckpointError
+from navstack.errors import CheckpointError, FieldError
 from navstack.experience import CollisionExample
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.layers.learned import LearnedLayer, LearnedParams
@@ -258,3 +258,48 @@ def test_a_remembered_network_of_another_shape_is_refused_by_name():
     state["weights"]["fc3.weight"] = state["weights"]["fc3.weight"][:1]
     with pytest.raises(CheckpointError, match="fc3.weight"):
         _online_layer("sync").restore(state)
+
+
+def _student_layer(**params) -> LearnedLayer:
+    p = LearnedParams(online=True, online_mode="sync", online_steps=40, orientations=4, **params)
+    layer = LearnedLayer(p, model=seeded_model("student", 96, seed=1))
+    layer.on_map(hall())
+    return layer
+
+
+def test_a_student_is_refitted_from_the_configured_network_on_all_the_experience():
+    layer, seen = _student_layer(), []
+    configured = layer.model
+    for e in [bump(0.5), free(5.0, 5.0), bump(0.8), free(6.0, 6.0), bump(0.9)]:
+        _show(layer, seen, e)
+    assert layer.model is not configured and layer.learner.updates == 3
+    # not three fine-tunes chained (whose anchors would follow the network they tune): one
+    # from the configured network on everything seen
+    want = fine_tune(configured, seen, hall(), layer.learner.params)
+    assert _same(layer.model, want)
+
+
+def test_a_student_with_a_frozen_head_is_refused_naming_online():
+    model = seeded_model("student", 96, seed=1)
+    for p in model.head_parameters():
+        p.requires_grad_(False)
+    with pytest.raises(FieldError, match=r"^online model: a StudentNet has no trainable"):
+        LearnedLayer(LearnedParams(online=True), model=model)
+
+
+def test_a_remembered_network_of_another_type_is_refused_naming_both():
+    paper = _online_layer("sync")
+    _show(paper, [], bump(0.6))
+    state = paper.state()
+    with pytest.raises(ValueError, match=r"memory holds a dilated_fcn_lenet .* runs a student"):
+        _student_layer().restore(state)
+
+
+def test_a_fine_tuned_bundled_student_restored_before_any_map_scores_as_it_did():
+    a = LearnedLayer(LearnedParams(online=True, online_mode="sync", online_steps=20))
+    a.on_map(hall())
+    _show(a, [free(5.0, 5.0)], bump(0.6))
+    b = LearnedLayer(LearnedParams(online=True, online_mode="sync", online_steps=20))
+    b.restore(a.state())  # before its first map: the checkpoint's calibration still applies
+    b.on_map(hall())
+    assert np.array_equal(b.scores, a.scores, equal_nan=True)
