@@ -97,7 +97,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     print(format_table(result.records, result.summary))
     memory = ", memory.npz" if spec.memory.across_runs else ""
-    print(f"wrote {out}/runs.jsonl, summary.json, timings.json{memory} and run_*.png")
+    pictures = "run_*.png and run_*.gif" if args.animate else "run_*.png"
+    print(f"wrote {out}/runs.jsonl, summary.json, timings.json{memory} and {pictures}")
     return 0
 
 

@@ -351,14 +351,16 @@ def format_scores(result: dict) -> str:
         f"{'prec.':>6} {'±1cell':>6} {'recall':>6} {'hidden':>6}"
     )
     rows = [head]
+    marked = result["hidden_collision_cells"] > 0  # else no recall of hidden cells to give
     for key, name in _METHODS:
         s = result[key]
+        hidden = f"{100 * s['hidden_recall_at_threshold']:6.2f}" if marked else f"{'n/a':>6}"
         rows.append(
             f"{name:16} {100 * s['precision']:6.2f} {100 * s['recall']:6.2f} "
             f"{100 * s['ap']:6.2f} {100 * s['ece']:6.2f} |          "
             f"{100 * s['precision_at_threshold']:6.2f} "
             f"{100 * s['precision_1cell_at_threshold']:6.2f} "
-            f"{100 * s['recall_at_threshold']:6.2f} {100 * s['hidden_recall_at_threshold']:6.2f}"
+            f"{100 * s['recall_at_threshold']:6.2f} {hidden}"
         )
     f = result["forbidden_floor"]
     lay, occ = result["layer"], result["occupancy_only"]
@@ -369,8 +371,13 @@ def format_scores(result: dict) -> str:
     rows.append(
         f"learned layer - occupancy only: AP {100 * (lay['ap'] - occ['ap']):+.1f} points "
         f"({result['cases']} {result['label']} maps, {result['valid_cells']} valid cells, "
-        f"{result['hidden_collision_cells']} of {result['collision_cells']} collision cells "
-        "hidden from the laser)"
+        + (
+            f"{result['hidden_collision_cells']} of {result['collision_cells']} collision cells "
+            "hidden from the laser)"
+            if marked
+            else f"{result['collision_cells']} collision cells, none marked hidden from the "
+            "laser: --hidden gives them)"
+        )
     )
     unseen = result.get("unseen_object_collision_cells")
     if unseen is not None:

@@ -160,6 +160,10 @@ def _parse_config(path: Path, text: str) -> ModelConfig:
             hint = f" (did you mean {key}, not {close[0]}?)" if close else ""
             raise _err(path, f"'{key}': missing key{hint}")
     extra = {str(k): v for k, v in doc.items() if k not in _KNOWN}
+    for key in extra:  # a training key may be anything, but not a misspelt optional key
+        close = difflib.get_close_matches(key, [k for k in _KNOWN if k not in doc], 1, 0.8)
+        if close:
+            raise _err(path, f"'{key}': unknown key (did you mean {close[0]}?)")
     resolution = doc.get("resolution", DEFAULT_RESOLUTION)
     if resolution is None:
         resolution = DEFAULT_RESOLUTION

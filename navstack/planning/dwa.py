@@ -159,12 +159,12 @@ class DwaParams:
         for key in ("vx_samples", "vth_samples"):
             if not (isinstance(getattr(self, key), int) and getattr(self, key) >= 1):
                 raise FieldError(key, f"must be an int >= 1, got {getattr(self, key)!r}")
+        if not self.max_vel_x > 0:  # before the pair: a bad max_vel_x is named as itself
+            raise FieldError("max_vel_x", f"must be > 0, got {self.max_vel_x!r}")
         if not self.min_vel_x <= self.max_vel_x:
             raise FieldError(
                 "min_vel_x", f"must be <= max_vel_x ({self.max_vel_x}), got {self.min_vel_x!r}"
             )
-        if self.max_vel_x <= 0:
-            raise FieldError("max_vel_x", f"must be > 0, got {self.max_vel_x!r}")
         if self.sim_dt > self.sim_time:
             raise FieldError("sim_dt", f"must be <= sim_time ({self.sim_time}), got {self.sim_dt}")
         steps = math.ceil(self.sim_time / self.sim_dt - 1e-9)

@@ -238,6 +238,10 @@ def test_evaluate_on_a_map_and_its_truth_gives_what_the_split_gives_for_that_wor
     assert by_map["collision_cells"] == by_split["collision_cells"]
     assert by_map["layer"]["ap"] == pytest.approx(by_split["layer"]["ap"], abs=1e-6)
     assert by_map["occupancy_only"]["ap"] == pytest.approx(by_split["occupancy_only"]["ap"])
+    # no --hidden map: no hidden cells to recall, said so rather than a recall of 0
+    table = format_scores(by_map)
+    assert by_map["hidden_collision_cells"] == 0 and "--hidden gives them" in table
+    assert all(line.rstrip().endswith("n/a") for line in table.splitlines()[1:4])
 
 
 def test_evaluate_needs_both_a_map_and_its_truth(pipeline, tmp_path, capsys):

@@ -51,6 +51,18 @@ def test_a_checkpoint_config_asking_too_much_or_twice_is_refused(ckpt, extra, pr
     assert problem in msg
 
 
+@pytest.mark.parametrize(
+    ("old", "new"), [("calibration:", "calibratoin:"), ("resolution: 0.05", "resolutoin: 0.05")]
+)
+def test_a_misspelt_optional_key_is_refused_not_taken_for_a_training_key(ckpt, old, new):
+    # silently ignored, the first would turn calibration off, the second the resolution to 0.05
+    path = with_config(ckpt, CONFIG.decode().replace(old, new, 1))
+    with pytest.raises(CheckpointError) as err:
+        load_checkpoint(ckpt)
+    key = new.split(":")[0]
+    assert f"'{key}': unknown key (did you mean {old.split(':')[0]}?)" in one_line(err.value, path)
+
+
 def test_a_huge_input_size_is_refused_before_any_network_is_built(ckpt):
     text = re.sub(r"(?m)^input_size: \d+$", "input_size: 1000000", CONFIG.decode())
     assert "input_size: 1000000" in text

@@ -187,6 +187,11 @@ def test_invalid_controller_parameters_raise_config_error_naming_the_key(key, va
         DwaParams(**{key: value})
 
 
+def test_a_negative_max_vel_x_is_named_as_itself_not_as_min_vel_x() -> None:
+    with pytest.raises(ConfigError, match=r"^max_vel_x must be > 0, got -1.0"):
+        DwaParams(max_vel_x=-1.0)
+
+
 def _crossing_drive(follow: bool) -> float:
     """Metres driven in 6 s along a straight path through a 0.6 m band costing 252 (the
     most short of an obstacle: a crossing the planner took because nothing else leads on)."""
