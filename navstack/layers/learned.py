@@ -377,7 +377,7 @@ class LearnedLayer(CostLayer):
         if self._learner is None or example.label != 1 or self._grid is None:
             return
         model = self.model  # loads the checkpoint (and its resolution) on first use
-        if getattr(model, "orientation_free", False) and self._configured is not None:
+        if getattr(model, "orientation_free", False):
             model = self._configured  # its head is refitted on all the experience: no drift
         self._learner.params = dataclasses.replace(
             self._learner.params, resolution=self._model_resolution

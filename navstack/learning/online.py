@@ -163,8 +163,7 @@ def _fine_tune_heading_free(
     target[: len(bumps)] = torch.tensor([0.0, 1.0])
     weight = torch.ones(len(xt))
     weight[: len(bumps)] = params.collision_weight
-    head = list(new.head_parameters())
-    opt = torch.optim.SGD(head, lr=params.lr)
+    opt = torch.optim.SGD(new.head_parameters(), lr=params.lr)
     for _ in range(params.steps):
         idx = torch.from_numpy(rng.integers(0, len(xt), size=min(params.batch_size, len(xt))))
         logp = F.log_softmax(new.head_logits(feats[idx]).reshape(len(idx), 2), dim=1)
@@ -172,7 +171,6 @@ def _fine_tune_heading_free(
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-    new.eval()
     with torch.no_grad():  # only the head changed: its answer on the kept features
         logits = new.head_logits(feats[:256]).reshape(min(len(feats), 256), 2)
     _check_finite(new, logits, len(examples))

@@ -649,26 +649,13 @@ class DwaController:
         With a result the lane move towards ``target`` (path key, arc length) is latched and
         the rotation shim released; None when no such heading exists or no creep from here is
         valid."""
-        res = self._lane_command(x, y, th, v0, w0, dense, arc, s0, costs, info)
-        if res is not None:
-            self._lane_target = target
-            self._rotating = False
-        return res
 
-    def _lane_command(
-        self,
-        x: float,
-        y: float,
-        th: float,
-        v0: float,
-        w0: float,
-        dense: np.ndarray,
-        arc: np.ndarray,
-        s0: float,
-        costs: np.ndarray,
-        info: Any,
-    ) -> DwaResult | None:
-        """The command of :meth:`_lane`, without its latch."""
+        def latched(res: DwaResult | None) -> DwaResult | None:
+            if res is not None:
+                self._lane_target = target
+                self._rotating = False
+            return res
+
         p = self.params
         step = float(p.lane_step)
         heads = _LANE_HEADINGS
@@ -696,22 +683,24 @@ class DwaController:
         for k in np.argsort(-score, kind="stable")[: int(ok.sum())]:
             err = float(offsets[k])
             if abs(err) > math.radians(2.5):
-                return self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane")
+                return latched(self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane"))
             if creep is None:
                 speeds, omegas = np.array([speed]), np.array([0.0])
                 creep = self._rollouts(x, y, th, v0, w0, speeds, omegas, horizon=horizon)
                 creeps = bool(self._check(creep, costs, info)[0][0])
             if turning and not creeps:
                 # facing it but still turning: the creep would curve; settle on it first
-                return self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane")
+                return latched(self._rotate(x, y, th, v0, w0, err, costs, info, "rotating_to_lane"))
             if creeps:
-                return DwaResult(
-                    v=speed,
-                    omega=0.0,
-                    ok=True,
-                    reason="following_lane",
-                    trajectory=creep[0],
-                    n_valid=1,
+                return latched(
+                    DwaResult(
+                        v=speed,
+                        omega=0.0,
+                        ok=True,
+                        reason="following_lane",
+                        trajectory=creep[0],
+                        n_valid=1,
+                    )
                 )
         return None
 
