@@ -36,6 +36,12 @@ costmap:
       confirm_radius: 1.0        # a bump confirms the prediction it met (glass, a table top)
       confirm_min: 0.3
       confirm_lethal: true
+      # A weak prediction that makes the first plan to a goal over 2 x + 1 m longer than the
+      # way through it (a doorway it closes) is tried: the robot drives through slowly, and
+      # passing clears it, a bump confirms it (neutral on 1,095 validation runs: +2 bumps,
+      # +1 goal; it ends a detour along unseen glass in a doorway the model took for a door).
+      doubt_max: 0.55
+      doubt_speed: 0.3
       # speed_limit: 0.3         # optional: slow down near unproven predictions (m/s)
     - name: bumper_layer
       type: bumper

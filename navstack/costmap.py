@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, is_dataclass
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -481,6 +482,25 @@ class Layer:
         is made afresh (not memory). True when some cost changed."""
         return False
 
+    # -- doubt: a short way through beliefs -----------------------------------------------------
+    def doubt_detour(self) -> tuple[float, float] | None:
+        """``(ratio, margin_m)``: when the first plan to a goal is longer than ``ratio`` times
+        the plan through the beliefs this layer would doubt, plus ``margin_m`` metres, the
+        navigator doubts the ones the short plan crosses (:meth:`doubt`). None: this layer
+        doubts nothing."""
+        return None
+
+    def what_if_doubted(self, on: bool) -> bool:
+        """Soften (``on``) or restore the beliefs this layer would doubt, for a trial plan.
+        True when some cost changed."""
+        return False
+
+    def doubt(self, path: np.ndarray) -> bool:
+        """Doubt the beliefs the (K, 2) world ``path`` crosses for the rest of this layer's
+        life (not memory): they cost what :meth:`relax` makes them, until the robot's passage
+        clears them or a bump confirms them. True when some cost changed."""
+        return False
+
     # -- helpers -------------------------------------------------------------------------------
     def combine_into(self, master: Costmap, bounds: Bounds, own: np.ndarray) -> None:
         """Combine the layer's full-grid uint8 ``own`` costs into ``master`` within ``bounds``."""
@@ -615,6 +635,33 @@ class LayeredCostmap:
     def relax(self) -> list[str]:
         """:meth:`Layer.relax` on every layer; the names of those whose costs changed."""
         return [layer.name for layer in self._layers if layer.relax()]
+
+    def doubt_detour(self) -> tuple[float, float] | None:
+        """The first enabled layer's :meth:`Layer.doubt_detour` that is not None."""
+        for layer in self._layers:
+            policy = layer.doubt_detour() if layer.enabled else None
+            if policy is not None:
+                return policy
+        return None
+
+    @contextmanager
+    def doubted(self, robot_pose: Pose = (0.0, 0.0, 0.0)) -> Iterator[bool]:
+        """The master as it would be with every layer's doubtable beliefs softened
+        (:meth:`Layer.what_if_doubted`), restored on exit; yields whether it differs."""
+        changed = [layer for layer in self._layers if layer.enabled and layer.what_if_doubted(True)]
+        try:
+            if changed:
+                self.update(robot_pose)
+            yield bool(changed)
+        finally:
+            for layer in changed:
+                layer.what_if_doubted(False)
+            if changed:
+                self.update(robot_pose)
+
+    def doubt(self, path: np.ndarray) -> list[str]:
+        """:meth:`Layer.doubt` on every enabled layer; the names of those whose costs changed."""
+        return [layer.name for layer in self._layers if layer.enabled and layer.doubt(path)]
 
     def close(self) -> None:
         """Close every layer (:meth:`Layer.close`)."""

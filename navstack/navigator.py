@@ -28,7 +28,7 @@ from navstack.observations import Bump, Command, LaserObservation, Observation
 from navstack.planning.astar import make_planner
 from navstack.planning.dijkstra import PlanResult
 from navstack.planning.dwa import DwaController, DwaResult
-from navstack.planning.paths import path_blocked
+from navstack.planning.paths import path_blocked, path_length
 from navstack.planning.smoother import VelocitySmoother
 from navstack.recoveries import BackUp, ProgressChecker, Spin
 
@@ -98,6 +98,7 @@ class Navigator:
         self._pending: list[Bump] = []
         self._recorded: list[Bump] = []
         self._replan = True
+        self._doubt_pending = True
         self._last_plan_time = -math.inf
         self._plan_revision = -1
         self._costmap_revision = 0
@@ -124,6 +125,7 @@ class Navigator:
         self.last_plan = None
         self._pending.clear()
         self._replan = True
+        self._doubt_pending = True
         self._last_plan_time = -math.inf
         self.progress.reset()
         self.controller.reset()
@@ -348,8 +350,39 @@ class Navigator:
                 start_in = bool(info.in_bounds(info.world_to_cell(np.asarray(self.pose[:2]))))
                 self.give_up("goal_outside_map" if start_in else "start_outside_map")
             return False
+        if self._doubt_pending:
+            self._doubt_pending = False
+            result = self._doubt_detour(result)
+            self.last_plan = result
         self.path = result.path
         return True
+
+    def _doubt_detour(self, strict: PlanResult) -> PlanResult:
+        """The first plan to a goal: where the way through the layers' doubtable beliefs
+        (a doorway a weak prediction closes) is much shorter, doubt those it crosses and plan
+        again (:meth:`LayeredCostmap.doubt`): the robot's passage clears them or a bump
+        confirms them."""
+        policy = self.costmap.doubt_detour()
+        if policy is None:
+            return strict
+        ratio, margin = policy
+        with self.costmap.doubted(self.pose) as changed:
+            if not changed:
+                return strict
+            trial = self.planner.plan(self.costmap.master, self.pose[:2], self.goal)
+        self._costmap_revision += 1  # the trial's update took in whatever else had changed
+        if not trial.ok:
+            return strict
+        long, short = path_length(strict.path), path_length(trial.path)
+        if long <= ratio * short + margin:
+            return strict
+        names = self.costmap.doubt(trial.path)
+        if not names:
+            return strict
+        log.info("%s doubted: %.1f m through against %.1f m around", ", ".join(names), short, long)
+        self._update_costmap()
+        result = self.planner.plan(self.costmap.master, self.pose[:2], self.goal)
+        return result if result.ok else strict
 
     def follow_path(self) -> bool:
         if not self.progress.check(self.now, self.pose[:2]):

@@ -23,6 +23,8 @@ costmap:
       confirm_radius: 1.0        # a bump confirms the prediction it met (glass, a table top)
       confirm_min: 0.3
       confirm_lethal: true
+      doubt_max: 0.55            # as configs/learned.yaml
+      doubt_speed: 0.3
       speed_limit: 0.3           # slow down near unproven predictions (m/s)
       speed_limit_score: 0.3
     - name: bumper_layer

@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
+from scipy.ndimage import binary_dilation, maximum_filter1d
 from scipy.ndimage import label as ndi_label
-from scipy.ndimage import maximum_filter1d
 
 from navstack.costmap import (
     FREE_SPACE,
@@ -49,6 +49,7 @@ from navstack.learning import BUNDLED_MODEL, PAPER_MODEL  # noqa: F401 (re-expor
 from navstack.learning.calibration import Calibration
 from navstack.learning.scoring import OCCUPIED_FLOOR, layer_scores
 from navstack.limits import MAX_ONLINE_STEPS, MAX_ORIENTATIONS, check_finite_fields
+from navstack.planning.paths import densify
 
 if TYPE_CHECKING:
     import torch
@@ -100,6 +101,17 @@ class LearnedParams:
     #: of an obstacle, so a passage a bump confirmed is still crossed when nothing else leads
     #: to the goal.
     confirm_lethal: bool = False
+    #: Active confirmation of a short way: predictions scoring above the threshold but at
+    #: most ``doubt_max`` (never the map's cells, nor a bump's) may be doubted. When the first
+    #: plan to a goal is longer than ``doubt_ratio`` times the plan through them plus
+    #: ``doubt_margin`` metres (a doorway a weak prediction closes), the ones the short plan
+    #: crosses cost what :meth:`LearnedLayer.relax` makes them, and the robot drives at most
+    #: ``doubt_speed`` m/s near them (None: no limit) until its passage clears them or a bump
+    #: confirms them. None = off.
+    doubt_max: float | None = None
+    doubt_ratio: float = 2.0
+    doubt_margin: float = 1.0
+    doubt_speed: float | None = None
     #: Learn while operating: fine-tune on the robot's bumps and free driving, swap the
     #: network in between control cycles and re-segment.
     online: bool = False
@@ -141,10 +153,22 @@ class LearnedParams:
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
                 raise FieldError(key, f"must be a finite number >= 0, got {v}")
-        if self.speed_limit is not None and not (
-            math.isfinite(self.speed_limit) and self.speed_limit > 0
-        ):
-            raise FieldError("speed_limit", f"must be > 0 or null, got {self.speed_limit}")
+        for key in ("speed_limit", "doubt_speed"):
+            v = getattr(self, key)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise FieldError(key, f"must be > 0 or null, got {v}")
+        if self.doubt_max is not None and not self.threshold < self.doubt_max <= 1.0:
+            raise FieldError(
+                "doubt_max",
+                f"must be in (threshold, 1] or null, got {self.doubt_max} "
+                f"(threshold {self.threshold})",
+            )
+        if not (math.isfinite(self.doubt_ratio) and self.doubt_ratio >= 1.0):
+            raise FieldError("doubt_ratio", f"must be a finite number >= 1, got {self.doubt_ratio}")
+        if not (math.isfinite(self.doubt_margin) and self.doubt_margin >= 0.0):
+            raise FieldError(
+                "doubt_margin", f"must be a finite number >= 0, got {self.doubt_margin}"
+            )
 
 
 def disc_maximum(a: np.ndarray, disc: np.ndarray) -> np.ndarray:
@@ -251,6 +275,9 @@ class LearnedLayer(CostLayer):
         #: new ones neither), except the cells a bump has confirmed since (``_found``).
         self._relaxed = False
         self._found: np.ndarray | None = None  # sized with the grid, like _confirmed
+        #: Doubted predictions (:meth:`doubt`; not memory) and the trial plan's switch.
+        self._doubted: np.ndarray | None = None
+        self._doubting = False
         #: (rows, cols) float32 network collision probabilities, NaN = unknown.
         self.probabilities: np.ndarray | None = None
         #: Per-heading outputs (K, rows, cols) of the cells whose every heading is known
@@ -353,6 +380,70 @@ class LearnedLayer(CostLayer):
             self._refresh(None)
         return True
 
+    # -- doubt: active confirmation of a short way ------------------------------------------------
+    def _doubtable(self, sl: tuple[slice, slice], scores: np.ndarray) -> np.ndarray:
+        """Cells of ``scores`` (the layer's strict scores inside ``sl``) that may be doubted."""
+        p = self.params
+        s = np.nan_to_num(scores, nan=0.0)
+        return (
+            (s > p.threshold)
+            & (s <= p.doubt_max)
+            & (self._trinary[sl] != OCCUPIED)
+            & ~self._confirmed[sl]
+        )
+
+    def doubt_detour(self) -> tuple[float, float] | None:
+        p = self.params
+        if p.doubt_max is None or self._relaxed:
+            return None
+        return (p.doubt_ratio, p.doubt_margin)
+
+    def what_if_doubted(self, on: bool) -> bool:
+        if self.doubt_detour() is None or self.scores is None or self._grid is None:
+            return False
+        with self._lock:
+            if on == self._doubting:
+                return False
+            full = (slice(None), slice(None))
+            if on and not (self._doubtable(full, self.scores) & ~self._doubted).any():
+                return False
+            self._doubting = on
+            self._refresh(None)
+        return True
+
+    def doubt(self, path: np.ndarray) -> bool:
+        if self.doubt_detour() is None or self.scores is None or self.info is None:
+            return False
+        path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+        if len(path) == 0:
+            return False
+        with self._lock:
+            info = self.info
+            reach = (self.layered.robot_radius if self.layered else 0.3) + info.resolution
+            rc = info.world_to_cell(densify(path, info.resolution / 2))
+            rc = rc[info.in_bounds(rc)]
+            swept = np.zeros(info.shape, dtype=bool)
+            swept[rc[:, 0], rc[:, 1]] = True
+            r = reach / info.resolution
+            k = math.floor(r)
+            dr, dc = np.mgrid[-k : k + 1, -k : k + 1]
+            swept = binary_dilation(swept, structure=dr**2 + dc**2 <= r**2)
+            full = (slice(None), slice(None))
+            doubtable = self._doubtable(full, self.scores) & ~self._doubted
+            labels, _ = ndi_label(doubtable, structure=np.ones((3, 3), dtype=bool))
+            ids = np.unique(labels[swept & doubtable])
+            new = np.isin(labels, ids[ids > 0])
+            if not new.any():
+                return False
+            self._doubted |= new
+            self._refresh(CellWindow.around(np.argwhere(new)))
+        return True
+
+    @property
+    def doubted(self) -> np.ndarray | None:
+        """(rows, cols) bool: the predictions :meth:`doubt` softened (None before a map)."""
+        return self._doubted
+
     @property
     def relaxed(self) -> bool:
         """Whether :meth:`relax` has softened the predictions."""
@@ -360,15 +451,26 @@ class LearnedLayer(CostLayer):
 
     def speed_limit(self, pose: Pose) -> float | None:
         """``speed_limit`` while an unproven prediction (not a cell the map shows occupied)
-        lies near the robot's footprint."""
+        lies near the robot's footprint; ``doubt_speed`` while a doubted one does."""
         p = self.params
-        if p.speed_limit is None or self.scores is None or self.info is None:
+        if p.speed_limit is None and p.doubt_speed is None:
+            return None
+        if self.scores is None or self.info is None:
             return None
         reach = (self.layered.robot_radius if self.layered else 0.3) + p.speed_limit_distance
         cells = disc_cells(self.info, pose[:2], reach)
-        s = self.scores[cells[:, 0], cells[:, 1]]
-        predicted = self._trinary[cells[:, 0], cells[:, 1]] != OCCUPIED  # not what the map shows
-        return p.speed_limit if bool(np.any(predicted & (s > p.speed_limit_score))) else None
+        r, c = cells[:, 0], cells[:, 1]
+        limits = []
+        if p.speed_limit is not None:
+            predicted = self._trinary[r, c] != OCCUPIED  # not what the map shows
+            if np.any(predicted & (self.scores[r, c] > p.speed_limit_score)):
+                limits.append(p.speed_limit)
+        # doubted and not yet cleared (proven) nor confirmed (scored as a bump's)
+        if p.doubt_speed is not None and np.any(
+            self._doubted[r, c] & ~self._proven[r, c] & ~self._confirmed[r, c]
+        ):
+            limits.append(p.doubt_speed)
+        return min(limits) if limits else None
 
     def on_experience(
         self, example: CollisionExample, experience: Sequence[CollisionExample]
@@ -520,6 +622,7 @@ class LearnedLayer(CostLayer):
         self._proven = np.zeros(info.shape, dtype=bool)
         self._confirmed = np.zeros(info.shape, dtype=bool)
         self._found = np.zeros(info.shape, dtype=bool)
+        self._doubted = np.zeros(info.shape, dtype=bool)
 
     def on_map(self, grid: OccupancyGrid) -> None:
         if self._proven is None or self._proven.shape != grid.info.shape:
@@ -623,9 +726,15 @@ class LearnedLayer(CostLayer):
         if self.scores is None or self.scores.shape != info.shape:
             self.scores = np.full(info.shape, np.nan, dtype=np.float32)
         self.scores[sl] = scores
+        soft = None
         if self._relaxed:  # crossed when nothing else leads to the goal
             soft = (np.nan_to_num(scores, nan=0.0) > p.threshold) & ~self._found[sl]
             soft &= self._trinary[sl] != OCCUPIED
+        elif p.doubt_max is not None and (self._doubting or self._doubted[sl].any()):
+            soft = self._doubtable(sl, scores)  # doubted, or all in a trial plan
+            if not self._doubting:
+                soft &= self._doubted[sl]
+        if soft is not None and soft.any():
             scores = scores.copy()
             scores[soft] = p.threshold
             hard = soft if hard is None else hard | soft

@@ -28,6 +28,12 @@ def densify(path: np.ndarray, step: float) -> np.ndarray:
     return np.concatenate([pts, path[-1:]], axis=0)
 
 
+def path_length(path: np.ndarray) -> float:
+    """Length in metres of a (K, 2) polyline (0 for fewer than two points)."""
+    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
+
+
 def _sample_weights(points: np.ndarray, weights: np.ndarray, info: GridInfo) -> np.ndarray:
     """(M, 2) world points -> (M,) cell weights; off-grid points read inf."""
     return sample_grid(weights, info, points, np.inf)

@@ -592,3 +592,122 @@ def test_disc_maximum_is_scipy_s_maximum_filter_exactly():
             got = disc_maximum(a, disc)
             assert got.dtype == expected.dtype
             np.testing.assert_array_equal(got, expected)
+
+
+# -- doubt: active confirmation of a short way ------------------------------------------------
+
+WEAK_A = (slice(19, 23), slice(10, 13))  # predictions just above the threshold
+WEAK_B = (slice(3, 6), slice(24, 27))
+STRONG = (slice(19, 23), slice(25, 28))  # a confident one
+
+
+@pytest.fixture
+def doubter(monkeypatch):
+    """A costmap whose learned layer sees two weak predictions and a strong one (0.55, 0.9)."""
+    import navstack.learning.segcache as segcache
+
+    def crafted(grid, *a, **kw):
+        probs = np.where(np.isnan(grid.data), np.nan, 0.05).astype(np.float32)
+        for sl, p in ((WEAK_A, 0.55), (WEAK_B, 0.55), (STRONG, 0.9)):
+            probs[sl] = p
+        return probs
+
+    monkeypatch.setattr(segcache, "segment_cached", crafted)
+
+    def make(**params):
+        params = {
+            "threshold": 0.5,
+            "graded": True,
+            "doubt_max": 0.7,
+            "confirm_radius": 0.3,
+            "confirm_lethal": True,
+            **params,
+        }
+        return _in_costmap(random_model(0), **params)
+
+    return make
+
+
+def _xy(rc: tuple[int, int]) -> np.ndarray:
+    return room().info.cell_to_world(np.array(rc))
+
+
+def test_a_trial_plan_sees_weak_predictions_softened_and_every_cost_comes_back(doubter):
+    lc, layer = doubter()
+    before, master = layer.costs.copy(), lc.costs.copy()
+    assert layer.doubt_detour() == (2.0, 1.0)
+    assert (before[WEAK_A] == LETHAL_OBSTACLE).all() and (before[WEAK_B] == LETHAL_OBSTACLE).all()
+    with lc.doubted() as changed:
+        assert changed
+        for sl in (WEAK_A, WEAK_B):
+            assert (layer.costs[sl] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+            assert (lc.costs[sl] < LETHAL_OBSTACLE).all()
+        assert (layer.costs[STRONG] == LETHAL_OBSTACLE).all()  # above doubt_max
+        assert (layer.costs[room().trinary() == 1.0] == LETHAL_OBSTACLE).all()  # the map's
+    np.testing.assert_array_equal(layer.costs, before)
+    np.testing.assert_array_equal(lc.costs, master)
+    assert not layer.doubted.any()
+
+
+def test_doubting_a_path_softens_only_the_predictions_it_crosses(doubter):
+    lc, layer = doubter()
+    path = np.array([_xy((21, 3)), _xy((21, 11)), _xy((24, 18))])  # through WEAK_A only
+    assert lc.doubt(path) == [layer.name]
+    lc.update()
+    assert (layer.costs[WEAK_A] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert (lc.costs[WEAK_A] < LETHAL_OBSTACLE).all()
+    assert (layer.costs[WEAK_B] == LETHAL_OBSTACLE).all()  # elsewhere: still believed
+    assert (layer.costs[STRONG] == LETHAL_OBSTACLE).all()
+    assert layer.doubted[WEAK_A].all() and layer.doubted.sum() == layer.doubted[WEAK_A].size
+    assert not lc.doubt(path)  # nothing new to doubt
+    assert layer.state() is None  # not memory: a fresh navigator believes it again
+
+
+def test_a_bump_on_a_doubted_prediction_confirms_it(doubter):
+    from navstack.observations import Bump
+
+    _, layer = doubter()
+    layer.doubt(np.array([_xy((21, 5)), _xy((21, 15))]))
+    point = _xy((21, 11))
+    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()
+
+
+def test_the_robot_slows_down_near_doubted_predictions_until_it_has_passed_them(doubter):
+    _, layer = doubter(doubt_speed=0.25, clear_swept=True, swept_radius=0.24)
+    here = _xy((21, 11))
+    pose = (float(here[0]), float(here[1]), 0.0)
+    assert layer.speed_limit(pose) is None  # believed, not doubted: no limit (it is a wall)
+    layer.doubt(np.array([_xy((21, 5)), _xy((21, 15))]))
+    assert layer.speed_limit(pose) == 0.25
+    far = _xy((6, 3))
+    assert layer.speed_limit((float(far[0]), float(far[1]), 0.0)) is None
+    layer.on_pose(pose, (0.2, 0.0), 1.0)  # the body sweeps the doubted cells: cleared
+    assert layer.speed_limit(pose) is None
+    assert (layer.costs[WEAK_A] == FREE_SPACE).all()
+
+
+def test_without_doubt_max_or_once_relaxed_nothing_is_doubted(doubter):
+    lc, layer = doubter(doubt_max=None)
+    assert layer.doubt_detour() is None and lc.doubt_detour() is None
+    with lc.doubted() as changed:
+        assert not changed
+    assert not layer.doubt(np.array([_xy((21, 5)), _xy((21, 15))]))
+    _, relaxed = doubter()
+    relaxed.relax()
+    assert relaxed.doubt_detour() is None
+
+
+@pytest.mark.parametrize(
+    ("params", "key"),
+    [
+        ({"doubt_max": 0.5}, "doubt_max"),  # not above the threshold
+        ({"doubt_max": 1.2}, "doubt_max"),
+        ({"doubt_max": 0.7, "doubt_ratio": 0.5}, "doubt_ratio"),
+        ({"doubt_margin": -1.0}, "doubt_margin"),
+        ({"doubt_speed": 0.0}, "doubt_speed"),
+    ],
+)
+def test_doubt_settings_out_of_range_are_refused_by_name(params, key):
+    with pytest.raises(ConfigError, match=key):
+        LearnedParams(threshold=0.5, **params)

@@ -420,3 +420,78 @@ def test_a_belief_that_closes_every_way_is_crossed_after_relaxing(monkeypatch, s
     else:  # a layer that cannot soften keeps the old answer: no path, with the reason
         assert nav.state.reason == "recoveries_exhausted: no_path"
         assert "RelaxPredictions" not in names
+
+
+def hall() -> OccupancyGrid:
+    """A 6 x 6 m room split by a wall at x = 3 m with a 1 m doorway (y 1-2 m) and a way
+    round the wall's far end (y 5-6 m)."""
+    info = GridInfo(resolution=0.05, width=120, height=120)
+    data = np.zeros(info.shape, dtype=np.float32)
+    data[:2, :] = data[-2:, :] = data[:, :2] = data[:, -2:] = 1.0
+    data[:100, 59:61] = 1.0
+    data[20:40, 59:61] = 0.0  # the doorway
+    return OccupancyGrid(info=info, data=data)
+
+
+class _Doorway(Layer):
+    """A weak belief that closes the hall's doorway: doubtable, LETHAL unless doubted."""
+
+    type_name = "doorway"
+    policy: ClassVar[tuple[float, float] | None] = (2.0, 1.0)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.trial = self.doubted = False
+
+    def update_costs(self, master, bounds):
+        soft = self.trial or self.doubted
+        master.costs[18:42, 57:63] = np.maximum(
+            master.costs[18:42, 57:63],
+            INSCRIBED_INFLATED_OBSTACLE - 1 if soft else LETHAL_OBSTACLE,
+        )
+
+    def doubt_detour(self):
+        return self.policy
+
+    def what_if_doubted(self, on):
+        if self.doubted or on == self.trial:
+            return False
+        self.trial = on
+        self.touch(Bounds.of_info(self.info))
+        return True
+
+    def doubt(self, path):
+        rc = self.info.world_to_cell(np.asarray(path))
+        through = (rc[:, 0] >= 18) & (rc[:, 0] < 42) & (abs(rc[:, 1] - 60) < 4)
+        if self.doubted or not through.any():
+            return False
+        self.doubted = True
+        self.touch(Bounds.of_info(self.info))
+        return True
+
+
+class _DoorwayEntryPoint:
+    value = "tests:_Doorway"
+
+    def load(self):
+        return _Doorway
+
+
+@pytest.mark.parametrize("policy", [(2.0, 1.0), None, (4.0, 1.0)])
+def test_a_much_shorter_way_through_a_doubtable_belief_is_tried_first(monkeypatch, policy):
+    import navstack.costmap as costmap_mod
+
+    registry = {**costmap_mod.layer_registry(), "doorway": _DoorwayEntryPoint()}
+    monkeypatch.setattr(costmap_mod, "layer_registry", lambda: registry)
+    monkeypatch.setattr(_Doorway, "policy", policy)
+    plugins = [{"type": "static"}, {"type": "doorway"}, {"type": "inflation"}]
+    nav = Navigator(config=config_from_dict({"costmap": {"plugins": plugins}}), occupancy=hall())
+    log = drive(nav, (5.0, 1.5), pose=(1.0, 1.5, 0.0), time_limit=90.0)
+    highest = max(pose[1] for _, pose, *_ in log)
+    assert nav.state.status == "succeeded"
+    doorway = next(layer for layer in nav.costmap.layers if layer.type_name == "doorway")
+    if policy == (2.0, 1.0):  # around: ~12 m, through: ~4 m
+        assert doorway.doubted and highest < 2.5
+    else:  # no policy, or one that asks for more than this detour: around the wall's end
+        assert not doorway.doubted and highest > 4.5
+    assert not doorway.trial  # the trial's softening never outlives the trial

@@ -61,3 +61,36 @@ def test_after_one_pass_the_learned_robot_knows_the_table_row_and_goes_around_sa
     first, second = result.records
     assert first.reached_goal and second.reached_goal
     assert second.collisions == 0 and first.collisions > 0  # confirmed by its own bumps
+
+
+@pytest.mark.parametrize("doubt", [True, False])
+def test_a_weak_prediction_across_a_doorway_is_tried_rather_than_detoured_round(
+    tmp_path, doubt
+) -> None:
+    """Office 4002: weak predictions (0.46-0.56) close the doorway of a glass partition; the
+    way round runs along glass the model does not predict, and the bumper stack drives
+    through the doorway without a bump. Doubting them, the learned stack does too."""
+    import yaml
+
+    from navstack.config import config_from_dict
+    from sims.scenario import load_scenario, run_scenario
+
+    scenario = tmp_path / "office_4002.yaml"
+    scenario.write_text(
+        "{name: office_4002, world: {category: office, seed: 4002}, map: {source: exploration},"
+        " sampler: {min_distance: 3.0}, runs: 1, seed: 0, time_limit: 90.0}\n"
+    )
+    data = yaml.safe_load((REPO / "configs" / "learned.yaml").read_text())
+    learned = next(p for p in data["costmap"]["plugins"] if p["type"] == "learned")
+    assert learned["doubt_max"] > learned["threshold"]  # the shipped config doubts
+    if not doubt:
+        learned.pop("doubt_max")
+    spec, base = load_scenario(scenario)
+    (record,) = run_scenario(
+        spec, base=base, config=config_from_dict(data, "learned.yaml"), progress=False
+    ).records
+    assert record.reached_goal
+    if doubt:
+        assert record.collisions == 0 and record.path_length_m < 9.0  # through the doorway
+    else:
+        assert record.collisions > 0 and record.path_length_m > 12.0  # round, into glass
