@@ -38,7 +38,7 @@ costmap:
       confirm_lethal: true
       # A weak prediction that makes the first plan to a goal over 2 x + 1 m longer than the
       # way through it (a doorway it closes) is tried: the robot drives through slowly, and
-      # passing clears it, a bump confirms it (neutral on 1,095 validation runs: +2 bumps,
+      # passing clears it, a bump confirms it (neutral on 1,095 validation runs: -1 bump,
       # +1 goal; it ends a detour along unseen glass in a doorway the model took for a door).
       doubt_max: 0.55
       doubt_speed: 0.3

@@ -648,8 +648,11 @@ class LayeredCostmap:
     def doubted(self, robot_pose: Pose = (0.0, 0.0, 0.0)) -> Iterator[bool]:
         """The master as it would be with every layer's doubtable beliefs softened
         (:meth:`Layer.what_if_doubted`), restored on exit; yields whether it differs."""
-        changed = [layer for layer in self._layers if layer.enabled and layer.what_if_doubted(True)]
+        changed: list[Layer] = []
         try:
+            for layer in self._layers:
+                if layer.enabled and layer.what_if_doubted(True):
+                    changed.append(layer)
             if changed:
                 self.update(robot_pose)
             yield bool(changed)

@@ -62,6 +62,12 @@ def model_folder(params: LearnedParams) -> Path:
     return BUNDLED_MODEL
 
 
+#: Metres beyond the robot's radius either side of a trial path within which :meth:`doubt`
+#: softens predictions: the replanned path may shift a little from the trial's, and what lies
+#: further stays believed (a weak line crossed at one end stays a wall at the other).
+DOUBT_CORRIDOR = 0.25
+
+
 @dataclass(frozen=True)
 class LearnedParams:
     """Parameters of the learned layer (``type: learned``)."""
@@ -105,9 +111,10 @@ class LearnedParams:
     #: most ``doubt_max`` (never the map's cells, nor a bump's) may be doubted. When the first
     #: plan to a goal is longer than ``doubt_ratio`` times the plan through them plus
     #: ``doubt_margin`` metres (a doorway a weak prediction closes), the ones the short plan
-    #: crosses cost what :meth:`LearnedLayer.relax` makes them, and the robot drives at most
-    #: ``doubt_speed`` m/s near them (None: no limit) until its passage clears them or a bump
-    #: confirms them. None = off.
+    #: crosses (within ``DOUBT_CORRIDOR`` of its body) cost what :meth:`LearnedLayer.relax`
+    #: makes them, and the robot drives at most ``doubt_speed`` m/s near them (None: no limit)
+    #: until its passage clears them (``clear_swept``) or a bump confirms them
+    #: (``confirm_radius``; both required). For the run on this map, not memory. None = off.
     doubt_max: float | None = None
     doubt_ratio: float = 2.0
     doubt_margin: float = 1.0
@@ -163,6 +170,17 @@ class LearnedParams:
                 f"must be in (threshold, 1] or null, got {self.doubt_max} "
                 f"(threshold {self.threshold})",
             )
+        if self.doubt_max is not None:  # passing clears a doubted prediction, a bump confirms it
+            if not self.clear_swept:
+                raise FieldError("doubt_max", "needs clear_swept: true (passing clears a doubt)")
+            if not self.confirm_radius > 0:
+                raise FieldError("doubt_max", "needs confirm_radius > 0 (a bump confirms a doubt)")
+            if self.confirm_min > self.threshold:
+                raise FieldError(
+                    "doubt_max",
+                    f"needs confirm_min <= threshold ({self.confirm_min} > {self.threshold}): "
+                    "a bump must confirm every doubted prediction",
+                )
         if not (math.isfinite(self.doubt_ratio) and self.doubt_ratio >= 1.0):
             raise FieldError("doubt_ratio", f"must be a finite number >= 1, got {self.doubt_ratio}")
         if not (math.isfinite(self.doubt_margin) and self.doubt_margin >= 0.0):
@@ -381,15 +399,16 @@ class LearnedLayer(CostLayer):
         return True
 
     # -- doubt: active confirmation of a short way ------------------------------------------------
-    def _doubtable(self, sl: tuple[slice, slice], scores: np.ndarray) -> np.ndarray:
-        """Cells of ``scores`` (the layer's strict scores inside ``sl``) that may be doubted."""
+    def _doubtable(self, index: tuple, scores: np.ndarray) -> np.ndarray:
+        """Which of ``scores`` (the layer's strict scores at the grid ``index``: slices or
+        cell arrays) may be doubted."""
         p = self.params
         s = np.nan_to_num(scores, nan=0.0)
         return (
             (s > p.threshold)
             & (s <= p.doubt_max)
-            & (self._trinary[sl] != OCCUPIED)
-            & ~self._confirmed[sl]
+            & (self._trinary[index] != OCCUPIED)
+            & ~self._confirmed[index]
         )
 
     def doubt_detour(self) -> tuple[float, float] | None:
@@ -419,7 +438,8 @@ class LearnedLayer(CostLayer):
             return False
         with self._lock:
             info = self.info
-            reach = (self.layered.robot_radius if self.layered else 0.3) + info.resolution
+            robot = self.layered.robot_radius if self.layered else 0.3
+            reach = robot + info.resolution + DOUBT_CORRIDOR
             rc = info.world_to_cell(densify(path, info.resolution / 2))
             rc = rc[info.in_bounds(rc)]
             swept = np.zeros(info.shape, dtype=bool)
@@ -429,10 +449,7 @@ class LearnedLayer(CostLayer):
             dr, dc = np.mgrid[-k : k + 1, -k : k + 1]
             swept = binary_dilation(swept, structure=dr**2 + dc**2 <= r**2)
             full = (slice(None), slice(None))
-            doubtable = self._doubtable(full, self.scores) & ~self._doubted
-            labels, _ = ndi_label(doubtable, structure=np.ones((3, 3), dtype=bool))
-            ids = np.unique(labels[swept & doubtable])
-            new = np.isin(labels, ids[ids > 0])
+            new = swept & self._doubtable(full, self.scores) & ~self._doubted
             if not new.any():
                 return False
             self._doubted |= new
@@ -451,7 +468,8 @@ class LearnedLayer(CostLayer):
 
     def speed_limit(self, pose: Pose) -> float | None:
         """``speed_limit`` while an unproven prediction (not a cell the map shows occupied)
-        lies near the robot's footprint; ``doubt_speed`` while a doubted one does."""
+        lies near the robot's footprint; ``doubt_speed`` while a doubted one it has not yet
+        cleared or confirmed does."""
         p = self.params
         if p.speed_limit is None and p.doubt_speed is None:
             return None
@@ -465,9 +483,11 @@ class LearnedLayer(CostLayer):
             predicted = self._trinary[r, c] != OCCUPIED  # not what the map shows
             if np.any(predicted & (self.scores[r, c] > p.speed_limit_score)):
                 limits.append(p.speed_limit)
-        # doubted and not yet cleared (proven) nor confirmed (scored as a bump's)
-        if p.doubt_speed is not None and np.any(
-            self._doubted[r, c] & ~self._proven[r, c] & ~self._confirmed[r, c]
+        # doubted and still soft: not cleared (proven), confirmed, nor occupied on the map
+        if (
+            p.doubt_speed is not None
+            and not self._relaxed
+            and (self._doubted[r, c] & self._doubtable((r, c), self.scores[r, c])).any()
         ):
             limits.append(p.doubt_speed)
         return min(limits) if limits else None

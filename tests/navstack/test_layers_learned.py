@@ -606,19 +606,24 @@ def doubter(monkeypatch):
     """A costmap whose learned layer sees two weak predictions and a strong one (0.55, 0.9)."""
     import navstack.learning.segcache as segcache
 
+    regions = [((WEAK_A, 0.55), (WEAK_B, 0.55), (STRONG, 0.9))]
+
     def crafted(grid, *a, **kw):
         probs = np.where(np.isnan(grid.data), np.nan, 0.05).astype(np.float32)
-        for sl, p in ((WEAK_A, 0.55), (WEAK_B, 0.55), (STRONG, 0.9)):
+        for sl, p in regions[0]:
             probs[sl] = p
         return probs
 
     monkeypatch.setattr(segcache, "segment_cached", crafted)
 
-    def make(**params):
+    def make(predictions=None, **params):
+        if predictions is not None:
+            regions[0] = predictions
         params = {
             "threshold": 0.5,
             "graded": True,
             "doubt_max": 0.7,
+            "clear_swept": True,
             "confirm_radius": 0.3,
             "confirm_lethal": True,
             **params,
@@ -666,11 +671,44 @@ def test_doubting_a_path_softens_only_the_predictions_it_crosses(doubter):
 def test_a_bump_on_a_doubted_prediction_confirms_it(doubter):
     from navstack.observations import Bump
 
+    lc, layer = doubter(doubt_speed=0.25)
+    here = _xy((21, 11))
+    pose = (float(here[0]), float(here[1]), 0.0)
+    assert layer.doubt(np.array([_xy((21, 5)), _xy((21, 15))]))
+    assert (layer.costs[WEAK_A] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert layer.speed_limit(pose) == 0.25
+    layer.on_bump(Bump(time=1.0, point=tuple(here), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()  # confirmed: a wall again
+    assert layer.speed_limit(pose) is None  # nothing doubted is left to drive through
+    with lc.doubted() as changed:  # and a trial plan does not soften it either
+        assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()
+        assert changed and (layer.costs[WEAK_B] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+
+
+def test_a_long_weak_line_crossed_at_one_end_stays_a_wall_at_the_other(doubter):
+    line = (slice(21, 22), slice(2, 33))  # 1.5 m of weak prediction across the room
+    _, layer = doubter(predictions=((line, 0.55),))
+    assert layer.doubt(np.array([_xy((17, 4)), _xy((25, 4))]))  # across it near its left end
+    soft = layer.costs[21, 2:33] == INSCRIBED_INFLATED_OBSTACLE - 1
+    assert soft[:6].all() and not soft[-10:].any()
+    assert (layer.costs[21, 23:33] == LETHAL_OBSTACLE).all()
+
+
+def test_a_path_beside_a_weak_prediction_within_the_robots_reach_doubts_it(doubter):
     _, layer = doubter()
-    layer.doubt(np.array([_xy((21, 5)), _xy((21, 15))]))
-    point = _xy((21, 11))
-    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
-    assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()
+    beside = 0.3 + 0.05  # robot radius + a cell from WEAK_A's right edge (col 12)
+    x = float(_xy((21, 12))[0]) + beside
+    assert layer.doubt(np.array([[x, float(_xy((17, 0))[1])], [x, float(_xy((25, 0))[1])]]))
+    assert layer.doubted[WEAK_A].all()
+
+
+def test_a_trial_that_fails_half_way_restores_every_cost(doubter):
+    lc, layer = doubter()
+    before = lc.costs.copy()
+    with pytest.raises(RuntimeError), lc.doubted():
+        raise RuntimeError("planner crashed")
+    np.testing.assert_array_equal(lc.costs, before)
+    assert not layer._doubting
 
 
 def test_the_robot_slows_down_near_doubted_predictions_until_it_has_passed_them(doubter):
@@ -698,14 +736,20 @@ def test_without_doubt_max_or_once_relaxed_nothing_is_doubted(doubter):
     assert relaxed.doubt_detour() is None
 
 
+DOUBTS = {"clear_swept": True, "confirm_radius": 1.0}  # what doubting needs
+
+
 @pytest.mark.parametrize(
     ("params", "key"),
     [
         ({"doubt_max": 0.5}, "doubt_max"),  # not above the threshold
         ({"doubt_max": 1.2}, "doubt_max"),
-        ({"doubt_max": 0.7, "doubt_ratio": 0.5}, "doubt_ratio"),
+        ({"doubt_max": 0.7, "doubt_ratio": 0.5, **DOUBTS}, "doubt_ratio"),
         ({"doubt_margin": -1.0}, "doubt_margin"),
         ({"doubt_speed": 0.0}, "doubt_speed"),
+        ({"doubt_max": 0.7, **DOUBTS, "clear_swept": False}, "doubt_max needs clear_swept"),
+        ({"doubt_max": 0.7, **DOUBTS, "confirm_radius": 0.0}, "doubt_max needs confirm_radius"),
+        ({"doubt_max": 0.7, **DOUBTS, "confirm_min": 0.6}, "doubt_max needs confirm_min"),
     ],
 )
 def test_doubt_settings_out_of_range_are_refused_by_name(params, key):

@@ -442,6 +442,7 @@ class _Doorway(Layer):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.trial = self.doubted = False
+        self.trials = 0  # trial plans asked for
 
     def update_costs(self, master, bounds):
         soft = self.trial or self.doubted
@@ -454,6 +455,7 @@ class _Doorway(Layer):
         return self.policy
 
     def what_if_doubted(self, on):
+        self.trials += on
         if self.doubted or on == self.trial:
             return False
         self.trial = on
@@ -495,3 +497,7 @@ def test_a_much_shorter_way_through_a_doubtable_belief_is_tried_first(monkeypatc
     else:  # no policy, or one that asks for more than this detour: around the wall's end
         assert not doorway.doubted and highest > 4.5
     assert not doorway.trial  # the trial's softening never outlives the trial
+    # one trial per goal (its first plan), however often the navigator replans on the way
+    assert doorway.trials == (1 if policy else 0) and nav.state.plans > 3
+    drive(nav, (1.0, 1.5), pose=log[-1][1], time_limit=90.0)
+    assert nav.state.status == "succeeded" and doorway.trials == (2 if policy else 0)
