@@ -484,10 +484,13 @@ class LearnedLayer(CostLayer):
             if np.any(predicted & (self.scores[r, c] > p.speed_limit_score)):
                 limits.append(p.speed_limit)
         # doubted and still soft: not cleared (proven), confirmed, nor occupied on the map
+        doubted = self._doubted[r, c] if p.doubt_max is not None else None
         if (
             p.doubt_speed is not None
             and not self._relaxed
-            and (self._doubted[r, c] & self._doubtable((r, c), self.scores[r, c])).any()
+            and doubted is not None
+            and doubted.any()
+            and (doubted & self._doubtable((r, c), self.scores[r, c])).any()
         ):
             limits.append(p.doubt_speed)
         return min(limits) if limits else None

@@ -726,8 +726,9 @@ def test_the_robot_slows_down_near_doubted_predictions_until_it_has_passed_them(
 
 
 def test_without_doubt_max_or_once_relaxed_nothing_is_doubted(doubter):
-    lc, layer = doubter(doubt_max=None)
+    lc, layer = doubter(doubt_max=None, doubt_speed=0.25)
     assert layer.doubt_detour() is None and lc.doubt_detour() is None
+    assert layer.speed_limit((float(_xy((21, 11))[0]), float(_xy((21, 11))[1]), 0.0)) is None
     with lc.doubted() as changed:
         assert not changed
     assert not layer.doubt(np.array([_xy((21, 5)), _xy((21, 15))]))
