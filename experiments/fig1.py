@@ -49,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     from navstack.config import load_config
     from navstack.layers.learned import LearnedLayer
     from navstack.navigator import Navigator
+    from navstack.planning.paths import path_length
     from sims.demo import drive_scenario
     from sims.render import draw_map, extent
     from sims.scenario import load_scenario, resolve_map, resolve_world
@@ -100,9 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             "reason": rec.reason,
             "collisions": rec.collisions,
             "time_s": rec.time_s,
-            "first_plan_length_m": round(float(np.hypot(*np.diff(plan, axis=0).T).sum()), 3)
-            if len(plan) > 1
-            else None,
+            "first_plan_length_m": round(path_length(plan), 3) if len(plan) > 1 else None,
         }
     ax.plot(*spec.start[:2], "o", color="#2ca02c", ms=9)
     ax.plot(*spec.goal[:2], "*", color="#ff7f0e", ms=15)

@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
-from scipy.ndimage import binary_dilation, maximum_filter1d
 from scipy.ndimage import label as ndi_label
+from scipy.ndimage import maximum_filter1d
 
 from navstack.costmap import (
     FREE_SPACE,
@@ -189,6 +189,13 @@ class LearnedParams:
             )
 
 
+def disc_footprint(radius_cells: float) -> np.ndarray:
+    """(2r + 1, 2r + 1) bool: the cell offsets within ``radius_cells`` of the centre."""
+    r = math.floor(radius_cells)
+    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
+    return dr**2 + dc**2 <= radius_cells**2 + 1e-9
+
+
 def disc_maximum(a: np.ndarray, disc: np.ndarray) -> np.ndarray:
     """``scipy.ndimage.maximum_filter(a, footprint=disc, mode="constant")`` for a disc
     footprint (every row a centred run of cells), exactly and a few times faster: the
@@ -236,8 +243,7 @@ def scores_to_costs(
     s = np.where(known, scores, 0.0)
     costs[known] = FREE_SPACE
     r = math.floor(radius_cells)
-    dr, dc = np.mgrid[-r : r + 1, -r : r + 1]
-    disc = dr**2 + dc**2 <= radius_cells**2 + 1e-9
+    disc = disc_footprint(radius_cells)
 
     def spread(a: np.ndarray) -> np.ndarray:  # the highest value within the robot's radius
         return disc_maximum(a, disc) if r > 0 else a
@@ -444,10 +450,7 @@ class LearnedLayer(CostLayer):
             rc = rc[info.in_bounds(rc)]
             swept = np.zeros(info.shape, dtype=bool)
             swept[rc[:, 0], rc[:, 1]] = True
-            r = reach / info.resolution
-            k = math.floor(r)
-            dr, dc = np.mgrid[-k : k + 1, -k : k + 1]
-            swept = binary_dilation(swept, structure=dr**2 + dc**2 <= r**2)
+            swept = disc_maximum(swept, disc_footprint(reach / info.resolution))
             full = (slice(None), slice(None))
             new = swept & self._doubtable(full, self.scores) & ~self._doubted
             if not new.any():
@@ -483,16 +486,11 @@ class LearnedLayer(CostLayer):
             predicted = self._trinary[r, c] != OCCUPIED  # not what the map shows
             if np.any(predicted & (self.scores[r, c] > p.speed_limit_score)):
                 limits.append(p.speed_limit)
-        # doubted and still soft: not cleared (proven), confirmed, nor occupied on the map
-        doubted = self._doubted[r, c] if p.doubt_max is not None else None
-        if (
-            p.doubt_speed is not None
-            and not self._relaxed
-            and doubted is not None
-            and doubted.any()
-            and (doubted & self._doubtable((r, c), self.scores[r, c])).any()
-        ):
-            limits.append(p.doubt_speed)
+        if p.doubt_speed is not None and self.doubt_detour() is not None:
+            # doubted and still soft: not cleared (proven), confirmed, nor occupied on the map
+            doubted = self._doubted[r, c]
+            if doubted.any() and (doubted & self._doubtable((r, c), self.scores[r, c])).any():
+                limits.append(p.doubt_speed)
         return min(limits) if limits else None
 
     def on_experience(

@@ -257,17 +257,25 @@ class _Recorder(Layer):
 
 
 class _EntryPoint:
-    value = "tests:_Recorder"
+    """An installed plugin's entry point, for a layer class defined here."""
 
-    def load(self):
-        return _Recorder
+    def __init__(self, cls: type[Layer]) -> None:
+        self.cls, self.value = cls, f"tests:{cls.__name__}"
+
+    def load(self) -> type[Layer]:
+        return self.cls
+
+
+def _register(monkeypatch, cls: type[Layer]) -> None:
+    """Make ``cls`` a layer plugin under its ``type_name`` for one test."""
+    import navstack.costmap as costmap_mod
+
+    registry = {**costmap_mod.layer_registry(), cls.type_name: _EntryPoint(cls)}
+    monkeypatch.setattr(costmap_mod, "layer_registry", lambda: registry)
 
 
 def test_every_layer_receives_the_inputs_in_the_documented_order(monkeypatch):
-    import navstack.costmap as costmap_mod
-
-    registry = {**costmap_mod.layer_registry(), "recorder": _EntryPoint()}
-    monkeypatch.setattr(costmap_mod, "layer_registry", lambda: registry)
+    _register(monkeypatch, _Recorder)
     plugins = [{"type": "static"}, {"type": "recorder", "name": "rec"}, {"type": "inflation"}]
     config = config_from_dict({"costmap": {"plugins": plugins}})
     _Recorder.log = []
@@ -396,19 +404,9 @@ class _Belief(Layer):
         return True
 
 
-class _BeliefEntryPoint:
-    value = "tests:_Belief"
-
-    def load(self):
-        return _Belief
-
-
 @pytest.mark.parametrize("softens", [True, False])
 def test_a_belief_that_closes_every_way_is_crossed_after_relaxing(monkeypatch, softens):
-    import navstack.costmap as costmap_mod
-
-    registry = {**costmap_mod.layer_registry(), "belief": _BeliefEntryPoint()}
-    monkeypatch.setattr(costmap_mod, "layer_registry", lambda: registry)
+    _register(monkeypatch, _Belief)
     monkeypatch.setattr(_Belief, "softens", softens)
     plugins = [{"type": "static"}, {"type": "belief"}, {"type": "inflation"}]
     nav = Navigator(config=config_from_dict({"costmap": {"plugins": plugins}}), occupancy=room())
@@ -472,19 +470,9 @@ class _Doorway(Layer):
         return True
 
 
-class _DoorwayEntryPoint:
-    value = "tests:_Doorway"
-
-    def load(self):
-        return _Doorway
-
-
 @pytest.mark.parametrize("policy", [(2.0, 1.0), None, (4.0, 1.0)])
 def test_a_much_shorter_way_through_a_doubtable_belief_is_tried_first(monkeypatch, policy):
-    import navstack.costmap as costmap_mod
-
-    registry = {**costmap_mod.layer_registry(), "doorway": _DoorwayEntryPoint()}
-    monkeypatch.setattr(costmap_mod, "layer_registry", lambda: registry)
+    _register(monkeypatch, _Doorway)
     monkeypatch.setattr(_Doorway, "policy", policy)
     plugins = [{"type": "static"}, {"type": "doorway"}, {"type": "inflation"}]
     nav = Navigator(config=config_from_dict({"costmap": {"plugins": plugins}}), occupancy=hall())
