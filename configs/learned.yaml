@@ -20,15 +20,16 @@ costmap:
       track_unknown_space: true
     - name: learned_layer
       type: learned
-      model: null                # null = the bundled student (navstack/data/models/student_96)
+      # the student fine-tuned on the simulator's ground truth (its MODEL_CARD.md); null = the
+      # bundled student it started from (navstack/data/models/student_96)
+      model: ../navstack/data/models/student_truth
       orientations: 8
       # The score is a calibrated collision probability (navstack evaluate: ECE ~2%); cells
-      # the map shows occupied score above every prediction. Settings chosen on the validation
-      # split's benchmark pairs with the paper's network, the threshold again for the student
-      # (0.45 against 0.5: 94.7 % success and 0.184 collisions per run against 94.7 % and 0.197
-      # on 25 validation worlds, 97.8 % and 0.178 against 97.0 % and 0.200 on the val split;
-      # 0.40 and 0.35 lost goals).
-      threshold: 0.45            # LETHAL where a collision is about as likely as not
+      # the map shows occupied score above every prediction. Threshold, doubt_max and
+      # relax_levels chosen for this model on 25 validation worlds (375 pairs; 0.45, 0.55 and
+      # 0.75 lost goals or added bumps), then checked on 48 more (720 pairs): README,
+      # "Navigation benchmark".
+      threshold: 0.65            # LETHAL where a collision is more likely than not
       graded: true               # below it, a cost in the robot's C-space the planner avoids
       graded_min: 0.3            #   when it can and crosses when it must
       graded_cost: 150
@@ -38,10 +39,13 @@ costmap:
       confirm_lethal: true
       # A weak prediction that makes the first plan to a goal over 2 x + 1 m longer than the
       # way through it (a doorway it closes) is tried: the robot drives through slowly, and
-      # passing clears it, a bump confirms it (neutral on 1,095 validation runs: -1 bump,
-      # +1 goal; it ends a detour along unseen glass in a doorway the model took for a door).
-      doubt_max: 0.55
+      # passing clears it, a bump confirms it (it ends a detour along unseen glass in a
+      # doorway the model took for a door).
+      doubt_max: 0.75
       doubt_speed: 0.3
+      # No way to the goal: soften the predictions scoring at most 0.75 first, then 0.9, then
+      # all, planning between the steps (a weak false wall opens before a confident table top).
+      relax_levels: [0.75, 0.9]
       # speed_limit: 0.3         # optional: slow down near unproven predictions (m/s)
     - name: bumper_layer
       type: bumper

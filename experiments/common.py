@@ -153,6 +153,26 @@ def split_cases(split: str, limit: int | None = None) -> list:
     return [(c.grid, c.truth) for c in (world_case(generate_world(k, s)) for k, s in pairs)]
 
 
+def save_calibrated(out: Path, student, resolution: float, history, extra: dict, *, smoke: bool):
+    """Calibrate ``student`` on the validation split's maps (two with ``smoke``) and write it
+    to ``out`` with ``extra`` in its config (and the cross-fitted calibration errors) and its
+    training log (distill_log.json)."""
+    from navstack.learning.checkpoint import ModelConfig, save_checkpoint
+    from navstack.learning.training import calibrate_on
+
+    val = split_cases("val", 2 if smoke else None)
+    calibration, errors = calibrate_on(student, resolution, val, fitted_on="validation maps")
+    config = ModelConfig.of_model(
+        student,
+        resolution=resolution,
+        calibration=calibration,
+        **extra,
+        calibration_ece_cross_fit=errors,
+    )
+    save_checkpoint(out, student, config)
+    (out / "distill_log.json").write_text(json.dumps(history, indent=1) + "\n")
+
+
 def occupancy_metrics(cases) -> dict[str, float]:
     """Precision and recall at 0.5 and AP of the occupancy value as the score."""
     from navstack.learning.metrics import COLLISION, IGNORE, average_precision, precision_recall_at

@@ -19,7 +19,6 @@ Writes experiments/results/distill.{md,json}.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -47,9 +46,7 @@ def _distill_to(
     """Distil a student on the maps of ``worlds``, calibrate it on the validation maps and
     write its checkpoint to ``out``; returns the training seconds."""
 
-    from navstack.learning.checkpoint import ModelConfig, save_checkpoint
     from navstack.learning.distill import distill, teacher_targets
-    from navstack.learning.training import calibrate_on
     from sims.evaluation import world_case
     from sims.worlds import generate_world
 
@@ -68,20 +65,8 @@ def _distill_to(
     t0 = time.perf_counter()
     student, history = distill(grids, targets, params=params)
     train_s = time.perf_counter() - t0
-    val_cases = common.split_cases("val", 2 if smoke else None)
-    calibration, errors = calibrate_on(student, res, val_cases, fitted_on="validation maps")
-    extra = {
-        **want,
-        "distill_bf16": params.bf16,
-        "distill_seconds": round(train_s, 1),
-        "calibration_ece_cross_fit": errors,
-    }
-    save_checkpoint(
-        out,
-        student,
-        ModelConfig.of_model(student, resolution=res, calibration=calibration, **extra),
-    )
-    (out / "distill_log.json").write_text(json.dumps(history, indent=1) + "\n")
+    extra = {**want, "distill_bf16": params.bf16, "distill_seconds": round(train_s, 1)}
+    common.save_calibrated(out, student, res, history, extra, smoke=smoke)
     return train_s
 
 

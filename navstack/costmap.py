@@ -482,6 +482,11 @@ class Layer:
         is made afresh (not memory). True when some cost changed."""
         return False
 
+    def relaxes_further(self) -> bool:
+        """Whether :meth:`relax` would soften more in a next step (a layer that softens its
+        beliefs in steps, weakest first): the navigator plans between steps."""
+        return False
+
     # -- doubt: a short way through beliefs -----------------------------------------------------
     def doubt_detour(self) -> tuple[float, float] | None:
         """``(ratio, margin_m)``: when the first plan to a goal is longer than ``ratio`` times
@@ -635,6 +640,10 @@ class LayeredCostmap:
     def relax(self) -> list[str]:
         """:meth:`Layer.relax` on every layer; the names of those whose costs changed."""
         return [layer.name for layer in self._layers if layer.relax()]
+
+    def relaxes_further(self) -> bool:
+        """Whether some layer's :meth:`Layer.relax` has another step to take."""
+        return any(layer.relaxes_further() for layer in self._layers)
 
     def doubt_detour(self) -> tuple[float, float] | None:
         """The first enabled layer's :meth:`Layer.doubt_detour` that is not None."""

@@ -420,6 +420,14 @@ class Navigator:
         names = self.costmap.relax()
         if not names:
             return False
+        while self.costmap.relaxes_further():  # softening in steps: on while no way opens
+            self._update_costmap()
+            if self.planner.plan(self.costmap.master, self.pose[:2], self.goal).ok:
+                break
+            more = self.costmap.relax()
+            if not more:
+                break
+            names += [n for n in more if n not in names]
         log.info("no path to the goal: %s softened, replanning", ", ".join(names))
         self._replan = True
         return True

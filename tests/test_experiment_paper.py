@@ -124,6 +124,38 @@ def test_distill_ships_a_calibrated_student_and_reuses_it(tmp_path: Path, capsys
     assert "distilled with these settings before" in capsys.readouterr().out
 
 
+def test_truth_finetune_trains_from_the_student_and_compares_it(tmp_path: Path, capsys) -> None:
+    mod = _load("truth_finetune")
+    argv = ["--smoke", "--workers", "1", "--work", str(tmp_path / "w")]
+    argv += ["--results", str(tmp_path / "r"), "--out", str(tmp_path / "student")]
+    assert mod.main(argv) == 0
+    doc = json.loads((tmp_path / "r" / "truth_finetune.json").read_text())
+    assert set(doc["rows"]) == {"val", "test"}
+    for pair in doc["rows"].values():
+        assert set(pair) == {"init", "fine-tuned"}
+        assert pair["init"]["occupancy_ap"] == pair["fine-tuned"]["occupancy_ap"]
+        for r in pair.values():
+            assert 0.0 < r["ap"] <= 1.0 and 0.0 <= r["hidden_recall_at_threshold"] <= 1.0
+    from navstack.learning.checkpoint import load_checkpoint
+
+    _, cfg = load_checkpoint(tmp_path / "student")
+    assert cfg.model_type == "student" and cfg.calibration is not None
+    assert cfg.extra["init"] == "student_96" and cfg.extra["truth_maps"] == 2
+    assert len(list((tmp_path / "w").glob("truth_cases_*.pkl"))) == 1  # the maps are cached
+    capsys.readouterr()
+    assert mod.main(argv) == 0  # same settings: evaluated again, not trained again
+    assert "fine-tuned with these settings before" in capsys.readouterr().out
+
+
+def test_truth_finetune_refuses_a_teacher_as_its_start(tmp_path: Path, capsys) -> None:
+    from navstack.layers.learned import PAPER_MODEL
+
+    with pytest.raises(SystemExit) as e:
+        _load("truth_finetune").main(["--init", str(PAPER_MODEL), "--out", str(tmp_path / "s")])
+    assert e.value.code == 2 and "a student checkpoint is needed" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
+
+
 def test_bump_scores_bands_a_benchmarks_bumps_by_what_the_layer_said(tmp_path: Path) -> None:
     from sims.worlds import generate_world
 

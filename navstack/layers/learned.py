@@ -119,6 +119,11 @@ class LearnedParams:
     doubt_ratio: float = 2.0
     doubt_margin: float = 1.0
     doubt_speed: float | None = None
+    #: No path: soften the weakest predictions first. Each :meth:`LearnedLayer.relax` softens
+    #: the predictions scoring at most the next of these levels (increasing, above the
+    #: threshold), the navigator plans again, and only when there is still no way the next
+    #: level follows, then all of them. () = all at once.
+    relax_levels: tuple[float, ...] = ()
     #: Learn while operating: fine-tune on the robot's bumps and free driving, swap the
     #: network in between control cycles and re-segment.
     online: bool = False
@@ -181,6 +186,14 @@ class LearnedParams:
                     f"needs confirm_min <= threshold ({self.confirm_min} > {self.threshold}): "
                     "a bump must confirm every doubted prediction",
                 )
+        object.__setattr__(self, "relax_levels", tuple(float(v) for v in self.relax_levels))
+        levels = self.relax_levels
+        if any(not self.threshold < v < 1.0 for v in levels) or list(levels) != sorted(set(levels)):
+            raise FieldError(
+                "relax_levels",
+                f"must increase strictly, each in (threshold, 1), got {list(levels)} "
+                f"(threshold {self.threshold})",
+            )
         if not (math.isfinite(self.doubt_ratio) and self.doubt_ratio >= 1.0):
             raise FieldError("doubt_ratio", f"must be a finite number >= 1, got {self.doubt_ratio}")
         if not (math.isfinite(self.doubt_margin) and self.doubt_margin >= 0.0):
@@ -295,9 +308,10 @@ class LearnedLayer(CostLayer):
         self._trinary: np.ndarray | None = None
         self._proven: np.ndarray | None = None
         self._confirmed: np.ndarray | None = None
-        #: Set by :meth:`relax`: no prediction is LETHAL from then on (a fine-tuned network's
-        #: new ones neither), except the cells a bump has confirmed since (``_found``).
-        self._relaxed = False
+        #: Set by :meth:`relax`: no prediction scoring at most this is LETHAL from then on (a
+        #: fine-tuned network's new ones neither; inf: none at all), except the cells a bump
+        #: has confirmed since (``_found``). None: strict.
+        self._relax_level: float | None = None
         self._found: np.ndarray | None = None  # sized with the grid, like _confirmed
         #: Doubted predictions (:meth:`doubt`; not memory) and the trial plan's switch.
         self._doubted: np.ndarray | None = None
@@ -358,7 +372,7 @@ class LearnedLayer(CostLayer):
             if not hit.any():
                 return
             self._confirmed[sl] |= hit
-            if self._relaxed:
+            if self._relax_level is not None:
                 self._found[sl] |= hit  # found again: as strict as before the relaxing
             self._refresh(win)
 
@@ -378,16 +392,17 @@ class LearnedLayer(CostLayer):
             self._refresh(win)
 
     def relax(self) -> bool:
-        """No path: from now on no prediction is LETHAL (the network's, a fine-tuned one's,
-        a confirmed one's): they cost the most a cell can short of an obstacle, so the planner
-        crosses them when nothing else leads to the goal; what a bump meets since is confirmed
-        and LETHAL again, until the planner finds no way once more and this softens it too
-        (the bumper layer's marks and the collision limit stay). The map's occupied cells stay
-        LETHAL. For the rest of this layer's life (not memory: a fresh navigator starts
-        strict). True when some cost changed."""
+        """No path: from now on the predictions scoring at most the next of ``relax_levels``
+        (all of them once those are spent: the network's, a fine-tuned one's, a confirmed
+        one's) are not LETHAL: they cost the most a cell can short of an obstacle, so the
+        planner crosses them when nothing else leads to the goal; what a bump meets since is
+        confirmed and LETHAL again, until the planner finds no way once more and this softens
+        it too (the bumper layer's marks and the collision limit stay). The map's occupied
+        cells stay LETHAL. For the rest of this layer's life (not memory: a fresh navigator
+        starts strict). True when some cost changed."""
         if self.scores is None or self._grid is None:
             return False
-        if self._relaxed:  # no path again: what the bumps since confirmed is softened too
+        if self._relax_level == math.inf:  # no path again: what bumps confirmed since, too
             if not self._found.any():
                 return False
             with self._lock:
@@ -395,14 +410,25 @@ class LearnedLayer(CostLayer):
                 self._refresh(None)
             return True
         with self._lock:
-            self._relaxed = True
-            lethal = (np.nan_to_num(self.scores, nan=0.0) > self.params.threshold) & (
-                self._trinary != OCCUPIED
-            )
-            if not lethal.any():
-                return False
-            self._refresh(None)
-        return True
+            s = np.nan_to_num(self.scores, nan=0.0)
+            was = self.params.threshold if self._relax_level is None else self._relax_level
+            lethal = (s > was) & (self._trinary != OCCUPIED)
+            for level in (*self.params.relax_levels, math.inf):
+                if level <= was:
+                    continue
+                self._relax_level = level
+                if (lethal & (s <= level)).any():  # else the next level, in this same call
+                    self._refresh(None)
+                    return True
+        return False
+
+    def relaxes_further(self) -> bool:
+        """True while ``relax_levels`` leave predictions a next :meth:`relax` would soften."""
+        if self.scores is None or self._relax_level == math.inf or not self.params.relax_levels:
+            return False
+        s = np.nan_to_num(self.scores, nan=0.0)
+        was = self.params.threshold if self._relax_level is None else self._relax_level
+        return bool(((s > was) & (self._trinary != OCCUPIED)).any())
 
     # -- doubt: active confirmation of a short way ------------------------------------------------
     def _doubtable(self, index: tuple, scores: np.ndarray) -> np.ndarray:
@@ -419,7 +445,7 @@ class LearnedLayer(CostLayer):
 
     def doubt_detour(self) -> tuple[float, float] | None:
         p = self.params
-        if p.doubt_max is None or self._relaxed:
+        if p.doubt_max is None or self._relax_level is not None:
             return None
         return (p.doubt_ratio, p.doubt_margin)
 
@@ -466,8 +492,8 @@ class LearnedLayer(CostLayer):
 
     @property
     def relaxed(self) -> bool:
-        """Whether :meth:`relax` has softened the predictions."""
-        return self._relaxed
+        """Whether :meth:`relax` has softened predictions (any level)."""
+        return self._relax_level is not None
 
     def speed_limit(self, pose: Pose) -> float | None:
         """``speed_limit`` while an unproven prediction (not a cell the map shows occupied)
@@ -748,8 +774,9 @@ class LearnedLayer(CostLayer):
             self.scores = np.full(info.shape, np.nan, dtype=np.float32)
         self.scores[sl] = scores
         soft = None
-        if self._relaxed:  # crossed when nothing else leads to the goal
-            soft = (np.nan_to_num(scores, nan=0.0) > p.threshold) & ~self._found[sl]
+        if self._relax_level is not None:  # crossed when nothing else leads to the goal
+            sc = np.nan_to_num(scores, nan=0.0)
+            soft = (sc > p.threshold) & (sc <= self._relax_level) & ~self._found[sl]
             soft &= self._trinary[sl] != OCCUPIED
         elif p.doubt_max is not None and (self._doubting or self._doubted[sl].any()):
             soft = self._doubtable(sl, scores)  # doubted, or all in a trial plan

@@ -6,10 +6,15 @@ maximum directly from the unrotated map: the teacher's 8-heading segmentation of
 training map is the target (soft binary cross-entropy on the known cells), random crops are
 the inputs, read as segmentation reads them (UNKNOWN beyond the map). The student's output is
 calibrated like any network (``navstack.learning.training.calibrate_on``).
+
+The same loop fine-tunes a student (``init``) towards any per-cell targets, e.g. a
+simulator's ground-truth collision labels (:func:`label_targets`): supervision the bumper
+never gives, of every cell at once.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -21,6 +26,7 @@ import torch.nn.functional as F
 
 from navstack.errors import ConfigError
 from navstack.grid import OccupancyGrid
+from navstack.learning.metrics import COLLISION, FREE
 from navstack.learning.models import StudentNet
 from navstack.learning.patches import UNKNOWN
 
@@ -62,6 +68,16 @@ def teacher_targets(
     ]
 
 
+def label_targets(labels: np.ndarray) -> np.ndarray:
+    """Collision labels (COLLISION / FREE / IGNORE, DESIGN.md 4) as :func:`distill` targets:
+    1 for a collision, 0 for free, NaN (not trained on) for every other cell."""
+    labels = np.asarray(labels)
+    out = np.full(labels.shape, np.nan, np.float32)
+    out[labels == COLLISION] = 1.0
+    out[labels == FREE] = 0.0
+    return out
+
+
 def _framed(grid: OccupancyGrid, margin: int) -> np.ndarray:
     """The map's trinary values in an UNKNOWN frame ``margin`` cells wide (NaN -> UNKNOWN)."""
     t = grid.trinary()
@@ -75,13 +91,20 @@ def distill(
     targets: Sequence[np.ndarray],
     *,
     params: DistillParams = DistillParams(),
+    init: StudentNet | None = None,
     log: Callable[[str], None] = print,
 ) -> tuple[StudentNet, list[dict]]:
     """A student trained on ``grids`` (all at the resolution it will work at) towards
-    ``targets`` (:func:`teacher_targets`); returns it (eval mode) and a log every 10 % of
-    the steps."""
+    ``targets`` (:func:`teacher_targets` or :func:`label_targets`; NaN cells are not trained
+    on); returns it (eval mode) and a log every 10 % of the steps. ``init``: a student to
+    start from (a copy is trained; its widths must be ``params.widths``) instead of a fresh
+    one."""
     if len(grids) != len(targets) or not grids:
         raise ValueError("distill: need one target per map, and at least one map")
+    if init is not None and tuple(init.widths) != params.widths:
+        raise ValueError(
+            f"distill: init has widths {tuple(init.widths)}, params.widths {params.widths}"
+        )
     for g, t in zip(grids, targets, strict=True):
         if t.shape != g.info.shape:
             raise ValueError(f"distill: target shape {t.shape} != map shape {g.info.shape}")
@@ -91,10 +114,15 @@ def distill(
     maps = [_framed(g, c) for g in grids]
     tgts = [torch.from_numpy(np.asarray(t, np.float32)) for t in targets]
     weights = np.array([np.count_nonzero(~np.isnan(t)) for t in targets], np.float64)
+    if not weights.any():
+        raise ValueError("distill: every target cell is NaN (nothing to train on)")
     weights /= weights.sum()
-    with torch.random.fork_rng():
-        torch.manual_seed(params.seed)
-        model = StudentNet(widths=params.widths)
+    if init is not None:
+        model = copy.deepcopy(init).float()
+    else:
+        with torch.random.fork_rng():
+            torch.manual_seed(params.seed)
+            model = StudentNet(widths=params.widths)
     opt = torch.optim.Adam(model.parameters(), lr=params.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=params.steps)
     k, m = params.crop, params.crop + n - 1
@@ -120,7 +148,10 @@ def distill(
             logits = model(x)
         logit = (logits[:, 1] - logits[:, 0]).float()
         known = ~torch.isnan(y)
-        loss = F.binary_cross_entropy_with_logits(logit[known], y[known])
+        if known.any():
+            loss = F.binary_cross_entropy_with_logits(logit[known], y[known])
+        else:  # a batch of untrained cells only: a step with no gradient, not a NaN
+            loss = logit.sum() * 0.0
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -756,3 +756,55 @@ DOUBTS = {"clear_swept": True, "confirm_radius": 1.0}  # what doubting needs
 def test_doubt_settings_out_of_range_are_refused_by_name(params, key):
     with pytest.raises(ConfigError, match=key):
         LearnedParams(threshold=0.5, **params)
+
+
+# -- staged relaxing: the weakest predictions first ---------------------------------------------
+
+
+def test_relax_levels_soften_the_weakest_predictions_first_then_all(doubter):
+    lc, layer = doubter(doubt_max=None, relax_levels=(0.6, 0.8))
+    soft, lethal = INSCRIBED_INFLATED_OBSTACLE - 1, LETHAL_OBSTACLE
+    assert (layer.costs[WEAK_A] == lethal).all() and (layer.costs[STRONG] == lethal).all()
+    assert layer.relaxes_further() and lc.relaxes_further()
+    assert layer.relax() and layer.relaxed and layer.relaxes_further()
+    lc.update()
+    assert (layer.costs[WEAK_A] == soft).all() and (layer.costs[WEAK_B] == soft).all()
+    assert (layer.costs[STRONG] == lethal).all()  # 0.9: still believed
+    assert layer.relax()  # no cell between 0.6 and 0.8: on to all, in the same call
+    lc.update()
+    assert (layer.costs[STRONG] == soft).all()
+    assert not layer.relaxes_further() and not layer.relax()  # nothing left to soften
+    occupied = room().trinary() == 1.0
+    assert (layer.costs[occupied] == lethal).all()  # the map's obstacles never soften
+
+
+def test_a_bump_on_a_prediction_softened_by_a_level_makes_it_strict_again(doubter):
+    from navstack.observations import Bump
+
+    lc, layer = doubter(doubt_max=None, relax_levels=(0.6,))
+    assert layer.relax()
+    lc.update()
+    point = _xy((21, 11))  # inside WEAK_A
+    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    lc.update()
+    assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()  # found: as strict as before
+    assert (layer.costs[WEAK_B] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert layer.relax()  # the next step: all, the found ones too
+    lc.update()
+    assert (layer.costs[WEAK_A] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert (layer.costs[STRONG] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+
+
+def test_without_relax_levels_everything_softens_at_once(doubter):
+    lc, layer = doubter(doubt_max=None)
+    assert not layer.relaxes_further()  # one step: the navigator need not plan in between
+    assert layer.relax()
+    lc.update()
+    assert (layer.costs[STRONG] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert (layer.costs[WEAK_A] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+
+
+@pytest.mark.parametrize("levels", [(0.4,), (0.7, 0.6), (0.6, 0.6), (1.0,), (0.6, float("nan"))])
+def test_bad_relax_levels_are_refused_by_name(levels):
+    with pytest.raises(FieldError, match="relax_levels"):
+        LearnedParams(threshold=0.5, relax_levels=levels)

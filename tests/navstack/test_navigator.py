@@ -420,6 +420,39 @@ def test_a_belief_that_closes_every_way_is_crossed_after_relaxing(monkeypatch, s
         assert "RelaxPredictions" not in names
 
 
+class _StagedBelief(_Belief):
+    """The same wall, softened only by a layer's second relax step (relax_levels)."""
+
+    type_name = "staged_belief"
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.steps = 0
+
+    def relaxes_further(self):
+        return not self.relaxed
+
+    def relax(self):
+        if self.relaxed:
+            return False
+        self.steps += 1
+        self.relaxed = self.steps == 2  # step 1 softens something elsewhere
+        self.touch(Bounds.of_info(self.info))
+        return True
+
+
+def test_a_layer_that_softens_in_steps_takes_them_in_one_recovery(monkeypatch):
+    _register(monkeypatch, _StagedBelief)
+    plugins = [{"type": "static"}, {"type": "staged_belief"}, {"type": "inflation"}]
+    nav = Navigator(config=config_from_dict({"costmap": {"plugins": plugins}}), occupancy=room())
+    drive(nav, GOAL, time_limit=60.0)
+    names = [name for _, name in nav.state.fired]
+    assert nav.state.status == "succeeded"
+    layer = next(la for la in nav.costmap.layers if isinstance(la, _StagedBelief))
+    assert layer.steps == 2  # the first step left no way: the second followed at once
+    assert names.count("RelaxPredictions") == 1 and nav.state.recoveries == 1
+
+
 def hall() -> OccupancyGrid:
     """A 6 x 6 m room split by a wall at x = 3 m with a 1 m doorway (y 1-2 m) and a way
     round the wall's far end (y 5-6 m)."""

@@ -43,21 +43,32 @@ def test_the_learned_layer_goes_around_the_tables_where_the_baseline_collides(tm
     )
     baseline, learned = records["baseline"], records["learned"]
     assert baseline.collisions > 0 and not baseline.reached_goal
-    assert learned.reached_goal and learned.collisions < baseline.collisions / 2
+    assert learned.reached_goal and learned.collisions == 0  # issue 9: the learned path safe
     # around the row, not under it: the driven path leaves the start-goal line by a metre
     assert abs(learned.trajectory[:, 1] - learned.start[1]).max() > 1.0
     assert (tmp_path / "fig1_demo.png").stat().st_size > 0
 
 
-def test_after_one_pass_the_learned_robot_knows_the_table_row_and_goes_around_safely() -> None:
-    from navstack.config import load_config
+def test_after_one_pass_a_model_that_missed_part_of_the_row_goes_around_safely() -> None:
+    """The student before its fine-tune on the truth (``model: null``) predicts the table
+    row's outline only in part: it bumps the edge on the first pass, and the bumps it
+    remembers take it round on the second."""
+    import yaml
+
+    from navstack.config import config_from_dict
     from sims.scenario import load_scenario, run_scenario
 
+    data = yaml.safe_load((REPO / "configs" / "learned.yaml").read_text())
+    learned = next(p for p in data["costmap"]["plugins"] if p["type"] == "learned")
+    learned.update(model=None, threshold=0.45, doubt_max=0.55, relax_levels=[])
     spec, base = load_scenario(REPO / "scenarios" / "fig1_office.yaml")
     result = run_scenario(
-        spec, base=base, config=load_config(REPO / "configs" / "learned.yaml"), runs=2,
+        spec,
+        base=base,
+        config=config_from_dict(data, str(REPO / "configs" / "learned.yaml")),
+        runs=2,
         progress=False,
-    )  # fmt: skip
+    )
     first, second = result.records
     assert first.reached_goal and second.reached_goal
     assert second.collisions == 0 and first.collisions > 0  # confirmed by its own bumps
@@ -69,7 +80,10 @@ def test_a_weak_prediction_across_a_doorway_is_tried_rather_than_detoured_round(
 ) -> None:
     """Office 4002: weak predictions (0.46-0.56) close the doorway of a glass partition; the
     way round runs along glass the model does not predict, and the bumper stack drives
-    through the doorway without a bump. Doubting them, the learned stack does too."""
+    through the doorway without a bump. Doubting them, the learned stack with the student
+    before its fine-tune on the truth (``model: null``, for which the case was found) does
+    too. (The fine-tuned default scores that doorway above doubt_max and goes round: 18.3 m
+    and one bump, README "Navigation benchmark".)"""
     import yaml
 
     from navstack.config import config_from_dict
@@ -83,11 +97,15 @@ def test_a_weak_prediction_across_a_doorway_is_tried_rather_than_detoured_round(
     data = yaml.safe_load((REPO / "configs" / "learned.yaml").read_text())
     learned = next(p for p in data["costmap"]["plugins"] if p["type"] == "learned")
     assert learned["doubt_max"] > learned["threshold"]  # the shipped config doubts
+    learned.update(model=None, threshold=0.45, doubt_max=0.55, relax_levels=[])
     if not doubt:
         learned.pop("doubt_max")
     spec, base = load_scenario(scenario)
     (record,) = run_scenario(
-        spec, base=base, config=config_from_dict(data, "learned.yaml"), progress=False
+        spec,
+        base=base,
+        config=config_from_dict(data, str(REPO / "configs" / "learned.yaml")),
+        progress=False,
     ).records
     assert record.reached_goal
     if doubt:

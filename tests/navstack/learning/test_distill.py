@@ -11,7 +11,7 @@ import torch
 from navstack.errors import CheckpointError, ConfigError
 from navstack.grid import GridInfo, OccupancyGrid
 from navstack.learning.checkpoint import ModelConfig, load_checkpoint, save_checkpoint
-from navstack.learning.distill import DistillParams, distill, teacher_targets
+from navstack.learning.distill import DistillParams, distill, label_targets, teacher_targets
 from navstack.learning.models import (
     StudentNet,
     build_model,
@@ -123,6 +123,46 @@ def test_distillation_learns_a_teacher_that_depends_on_the_cell_itself():
         for g, t in zip(grids, targets, strict=True)
     ]
     assert max(err) < 0.15
+
+
+def test_labels_become_targets_with_ignored_cells_untrained():
+    labels = np.array([[1, 0, -1], [0, 1, 1]], np.int8)
+    t = label_targets(labels)
+    assert t.dtype == np.float32
+    np.testing.assert_array_equal(t, [[1.0, 0.0, np.nan], [0.0, 1.0, 1.0]])
+
+
+def test_fine_tuning_starts_from_the_given_student_and_leaves_it_alone():
+    grids = _maps(2)
+    start = _centre_student(0.1, 0.9)
+    before = {k: v.clone() for k, v in start.state_dict().items()}
+    # labels that say the opposite of the start: occupied cells free, free cells collide
+    labels = [np.where(g.trinary() == 1.0, 0, np.where(g.trinary() == 0.0, 1, -1)) for g in grids]
+    targets = [label_targets(lab) for lab in labels]
+    params = DistillParams(steps=60, batch_size=2, crop=24, lr=5e-3)
+    tuned, history = distill(grids, targets, params=params, init=start, log=lambda _: None)
+    for k, v in start.state_dict().items():
+        torch.testing.assert_close(v, before[k])  # the start is copied, not trained
+    first_loss = history[0]["loss"]
+    # it started from the start's answers (a wrong student's loss is far above a fresh one's
+    # ~0.69) and moved towards the labels
+    assert first_loss > 0.8 and history[-1]["loss"] < first_loss
+    t = grids[0].trinary()
+    p = segment(tuned, t)
+    assert np.nanmean(p[t == 0.0]) > np.nanmean(segment(start, t)[t == 0.0])
+    with pytest.raises(ValueError, match="init has widths"):
+        distill(grids, targets, params=DistillParams(widths=(4, 4, 6, 6, 6, 5)), init=start)
+
+
+def test_a_batch_of_untrained_cells_only_is_a_step_without_a_gradient_not_a_divergence():
+    grids = _maps(1)
+    target = np.full(grids[0].info.shape, np.nan, np.float32)
+    with pytest.raises(ValueError, match="every target cell is NaN"):
+        distill(grids, [target])
+    target[0, 0] = 1.0  # one trained cell: nearly every 8 x 8 crop has none
+    params = DistillParams(steps=10, batch_size=1, crop=8, widths=(4, 4, 6, 6, 6, 5))
+    _, history = distill(grids, [target], params=params, log=lambda _: None)
+    assert history[-1]["step"] == 10 and np.isfinite([h["loss"] for h in history]).all()
 
 
 def test_distillation_refuses_mismatched_targets_and_bad_settings():
