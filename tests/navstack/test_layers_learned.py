@@ -333,7 +333,8 @@ def test_the_learned_config_builds_the_costmap_with_the_layer_in_order(tmp_path)
     ]
     learned = costmap.layer("learned_layer")
     assert isinstance(learned, LearnedLayer)
-    assert (learned.params.threshold, learned.params.orientations) == (0.45, 8)
+    assert (learned.params.threshold, learned.params.orientations) == (0.65, 8)
+    assert learned.params.relax_levels == (0.75, 0.9)
     params = learned.params
     assert params.graded and params.clear_swept and params.confirm_radius > 0
     assert learned.probabilities.shape == grid.info.shape and learned.segmentations == 1
@@ -789,10 +790,14 @@ def test_a_bump_on_a_prediction_softened_by_a_level_makes_it_strict_again(doubte
     lc.update()
     assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()  # found: as strict as before
     assert (layer.costs[WEAK_B] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
-    assert layer.relax()  # the next step: all, the found ones too
+    assert layer.relax()  # the next step: every prediction, but not what a bump proved
+    lc.update()
+    assert (layer.costs[STRONG] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()
+    assert layer.relax()  # no way even so: the bumped ones last
     lc.update()
     assert (layer.costs[WEAK_A] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
-    assert (layer.costs[STRONG] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert not layer.relax()
 
 
 def test_without_relax_levels_everything_softens_at_once(doubter):

@@ -243,7 +243,9 @@ def test_learned_online_is_the_learned_stack_learning_synchronously() -> None:
     (a,) = [p for p in learned.costmap.plugins if p.type == "learned"]
     (b,) = [p for p in online.costmap.plugins if p.type == "learned"]
     assert (a.params.online, b.params.online, b.params.online_mode) == (False, True, "sync")
-    assert model_folder(b.params).resolve() == BUNDLED_MODEL.resolve()
+    # configs/learned.yaml's network learning (the student fine-tuned on the truth)
+    assert model_folder(b.params).resolve() == model_folder(a.params).resolve()
+    assert model_folder(b.params).resolve() == (BUNDLED_MODEL.parent / "student_truth").resolve()
     # until its first bump it is the frozen learned stack: the same settings otherwise
     same = dataclasses.replace(b.params, online=False, online_mode=a.params.online_mode)
     assert same == a.params
