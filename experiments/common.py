@@ -153,6 +153,17 @@ def split_cases(split: str, limit: int | None = None) -> list:
     return [(c.grid, c.truth) for c in (world_case(generate_world(k, s)) for k, s in pairs)]
 
 
+def trained_before(out: Path, want: dict, *, retrain: bool = False):
+    """The config of the checkpoint in ``out`` when its config holds every ``want`` setting
+    (so it need not be trained again), else None (also with ``retrain``)."""
+    from navstack.learning.checkpoint import load_checkpoint
+
+    if retrain or not (out / "model.pkl").exists():
+        return None
+    _, have = load_checkpoint(out)
+    return None if any(have.extra.get(k) != v for k, v in want.items()) else have
+
+
 def save_calibrated(out: Path, student, resolution: float, history, extra: dict, *, smoke: bool):
     """Calibrate ``student`` on the validation split's maps (two with ``smoke``) and write it
     to ``out`` with ``extra`` in its config (and the cross-fitted calibration errors) and its

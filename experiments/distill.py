@@ -140,11 +140,7 @@ def main(argv: list[str] | None = None) -> int:
             if k != "bf16"
         },
     }
-    have = None
-    if (out / "model.pkl").exists() and not args.retrain:
-        _, have = load_checkpoint(out)
-        if any(have.extra.get(k) != v for k, v in want.items()):
-            have = None
+    have = common.trained_before(out, want, retrain=args.retrain)
     if have is not None:
         print(f"{out}: distilled with these settings before; evaluating it (--retrain: again)")
         train_s = float(have.extra.get("distill_seconds", float("nan")))

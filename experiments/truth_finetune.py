@@ -31,12 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common
 
 DEFAULT_OUT = common.WORK / "student_truth"
-MEASURES = (
-    ("layer AP", "ap"),
-    ("precision", "precision_at_threshold"),
-    ("hidden recall", "hidden_recall_at_threshold"),
-    ("ECE", "ece"),
-)
+#: The learned layer's measures each row keeps (sims.evaluation.evaluate_cases).
+MEASURES = ("ap", "precision_at_threshold", "hidden_recall_at_threshold", "ece")
 
 
 def _case(world: tuple[str, int]):
@@ -73,7 +69,7 @@ def _score(cases, model_dir: Path, config, label: str) -> dict:
     from sims.evaluation import evaluate_cases
 
     r = evaluate_cases(cases, model_dir, config=config, label=label, progress=False)
-    row = {key: r["layer"][key] for _, key in MEASURES}
+    row = {key: r["layer"][key] for key in MEASURES}
     row["network_ap"] = r["network"]["ap"]
     row["occupancy_ap"] = r["occupancy_only"]["ap"]
     row["floor_learned"] = r["forbidden_floor"]["learned"]
@@ -139,11 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         "truth_crop": params.crop,
         "truth_lr": params.lr,
     }
-    have = None
-    if (out / "model.pkl").exists() and not args.retrain:
-        _, have = load_checkpoint(out)
-        if any(have.extra.get(k) != v for k, v in want.items()):
-            have = None
+    have = common.trained_before(out, want, retrain=args.retrain)
     if have is not None:
         print(f"{out}: fine-tuned with these settings before; evaluating it (--retrain: again)")
         train_s = float(have.extra.get("truth_seconds", float("nan")))

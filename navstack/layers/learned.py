@@ -410,9 +410,7 @@ class LearnedLayer(CostLayer):
                 self._refresh(None)
             return True
         with self._lock:
-            s = np.nan_to_num(self.scores, nan=0.0)
-            was = self.params.threshold if self._relax_level is None else self._relax_level
-            lethal = (s > was) & (self._trinary != OCCUPIED)
+            was, s, lethal = self._still_strict()
             for level in (*self.params.relax_levels, math.inf):
                 if level <= was:
                     continue
@@ -422,13 +420,18 @@ class LearnedLayer(CostLayer):
                     return True
         return False
 
+    def _still_strict(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(the level relaxed so far, or the threshold; the scores, NaN as 0; the predictions
+        above it, which a next :meth:`relax` step may soften: not the map's cells)."""
+        was = self.params.threshold if self._relax_level is None else self._relax_level
+        s = np.nan_to_num(self.scores, nan=0.0)
+        return was, s, (s > was) & (self._trinary != OCCUPIED)
+
     def relaxes_further(self) -> bool:
         """True while ``relax_levels`` leave predictions a next :meth:`relax` would soften."""
         if self.scores is None or self._relax_level == math.inf or not self.params.relax_levels:
             return False
-        s = np.nan_to_num(self.scores, nan=0.0)
-        was = self.params.threshold if self._relax_level is None else self._relax_level
-        return bool(((s > was) & (self._trinary != OCCUPIED)).any())
+        return bool(self._still_strict()[2].any())
 
     # -- doubt: active confirmation of a short way ------------------------------------------------
     def _doubtable(self, index: tuple, scores: np.ndarray) -> np.ndarray:
