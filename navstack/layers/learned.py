@@ -418,20 +418,25 @@ class LearnedLayer(CostLayer):
                 if (lethal & (s <= level)).any():  # else the next level, in this same call
                     self._refresh(None)
                     return True
+            if self._found.any():  # only bump-confirmed ones are left: they go last
+                self._found[...] = False
+                self._refresh(None)
+                return True
         return False
 
     def _still_strict(self) -> tuple[float, np.ndarray, np.ndarray]:
         """(the level relaxed so far, or the threshold; the scores, NaN as 0; the predictions
-        above it, which a next :meth:`relax` step may soften: not the map's cells)."""
+        above it, which a next :meth:`relax` step may soften: not the map's cells, nor those a
+        bump found since relaxing, which soften last)."""
         was = self.params.threshold if self._relax_level is None else self._relax_level
         s = np.nan_to_num(self.scores, nan=0.0)
-        return was, s, (s > was) & (self._trinary != OCCUPIED)
+        return was, s, (s > was) & (self._trinary != OCCUPIED) & ~self._found
 
     def relaxes_further(self) -> bool:
         """True while ``relax_levels`` leave predictions a next :meth:`relax` would soften."""
         if self.scores is None or self._relax_level == math.inf or not self.params.relax_levels:
             return False
-        return bool(self._still_strict()[2].any())
+        return bool(self._still_strict()[2].any() or self._found.any())
 
     # -- doubt: active confirmation of a short way ------------------------------------------------
     def _doubtable(self, index: tuple, scores: np.ndarray) -> np.ndarray:

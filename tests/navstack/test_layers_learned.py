@@ -800,6 +800,29 @@ def test_a_bump_on_a_prediction_softened_by_a_level_makes_it_strict_again(doubte
     assert not layer.relax()
 
 
+def test_when_only_bumped_predictions_are_left_above_the_level_the_next_step_softens_them(
+    doubter,
+):
+    from navstack.observations import Bump
+
+    lc, layer = doubter(doubt_max=None, relax_levels=(0.6, 0.95))
+    assert layer.relax()  # 0.6: the weak ones
+    point = _xy((21, 11))  # inside WEAK_A: found again, LETHAL
+    layer.on_bump(Bump(time=1.0, point=tuple(point), direction=(1.0, 0.0)), (0.0, 0.0, 0.0))
+    assert layer.relax()  # 0.95: the strong one (0.9)
+    lc.update()
+    assert (layer.costs[STRONG] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert (layer.costs[WEAK_A] == LETHAL_OBSTACLE).all()
+    # nothing but the bumped cells above 0.95: the step softens them, not nothing
+    assert layer.relaxes_further()
+    before = layer.costs.copy()
+    assert layer.relax()
+    lc.update()
+    assert not np.array_equal(before, layer.costs)
+    assert (layer.costs[WEAK_A] == INSCRIBED_INFLATED_OBSTACLE - 1).all()
+    assert not layer.relaxes_further() and not layer.relax()
+
+
 def test_without_relax_levels_everything_softens_at_once(doubter):
     lc, layer = doubter(doubt_max=None)
     assert not layer.relaxes_further()  # one step: the navigator need not plan in between
