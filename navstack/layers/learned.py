@@ -402,13 +402,6 @@ class LearnedLayer(CostLayer):
         starts strict). True when some cost changed."""
         if self.scores is None or self._grid is None:
             return False
-        if self._relax_level == math.inf:  # no path again: what bumps confirmed since, too
-            if not self._found.any():
-                return False
-            with self._lock:
-                self._found[...] = False
-                self._refresh(None)
-            return True
         with self._lock:
             was, s, lethal = self._still_strict()
             for level in (*self.params.relax_levels, math.inf):
@@ -418,7 +411,8 @@ class LearnedLayer(CostLayer):
                 if (lethal & (s <= level)).any():  # else the next level, in this same call
                     self._refresh(None)
                     return True
-            if self._found.any():  # only bump-confirmed ones are left: they go last
+            # every level spent (no path again, say): what bumps confirmed since goes last
+            if self._found.any():
                 self._found[...] = False
                 self._refresh(None)
                 return True
